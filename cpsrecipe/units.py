@@ -82,7 +82,10 @@ def registry():
     """The shared pint registry (built once; a constant, not state)."""
     import pint
 
-    ureg = pint.UnitRegistry(autoconvert_offset_to_baseunit=True)
+    try:  # pint's on-disk cache of its parsed definitions: 0.25 s -> 0.02 s per process
+        ureg = pint.UnitRegistry(autoconvert_offset_to_baseunit=True, cache_folder=":auto:")
+    except OSError:  # no writable cache folder: parse the definitions
+        ureg = pint.UnitRegistry(autoconvert_offset_to_baseunit=True)
     ureg.define("rev = revolution")  # the usual abbreviation on drive datasheets
     return ureg
 

@@ -50,13 +50,13 @@ INTERRUPTED = 40        # Ctrl-C / e-stop between steps (set by the backend, not
 SATURATION_FRACTION = 0.999
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def linear_map(x, x0, x1, y0, y1):
     """y linear in x through (x0, y0) and (x1, y1): the rig's command map."""
     return y0 + (x - x0) * (y1 - y0) / (x1 - x0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def volts_to_load(volts_sub, bias, calib, out6):
     """FT = U (V - V_bias) on the mean of this step's sensor samples (ATI protocol).
 
@@ -79,7 +79,7 @@ def volts_to_load(volts_sub, bias, calib, out6):
         out6[r] = acc
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sos_step(x, sos, zi, n_sections):
     """One sample through cascaded biquads (direct form II transposed), the same
     recursion as scipy.signal.sosfilt; ``zi`` (n_sections, 2) is updated."""
@@ -93,7 +93,7 @@ def sos_step(x, sos, zi, n_sections):
     return y
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def trapezoid_step(x, v, a, force, m, b, k, dt):
     """Advance m x'' + b x' + k x = force by dt with the trapezoidal rule.
 
@@ -109,15 +109,15 @@ def trapezoid_step(x, v, a, force, m, b, k, dt):
     return x1, v1, a1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def driving_load(load6, channel, frame, theta):
     """The load channel driving a passive axis, in the lab or sensor frame.
 
     The sensor frame rotates with theta; lab = R(theta) sensor for X/Y pairs.
     """
-    c, s = np.cos(theta), np.sin(theta)
     if frame == 1 or channel == 2 or channel == 5:  # sensor frame, or Fz / Mz (axis of rotation)
         return load6[channel]
+    c, s = np.cos(theta), np.sin(theta)
     if channel == 0:
         return load6[0] * c - load6[1] * s
     if channel == 1:
@@ -127,7 +127,7 @@ def driving_load(load6, channel, frame, theta):
     return load6[3] * s + load6[4] * c
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def controller_step(k, volts_sub, bias, calib, theta_meas, traj, mode, weight, passive, extra,
                     sos, zi, travel, cmap, dt, range_volts, state, load_out, hz_out):
     """One control step k; fills ``load_out`` (6) and ``hz_out`` (4), updates ``state``.
@@ -205,7 +205,7 @@ def controller_step(k, volts_sub, bias, calib, theta_meas, traj, mode, weight, p
     return status
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _passive_force(ax, load6, theta_meas, passive, extra, sos, zi, state):
     f = driving_load(load6, int(passive[ax, P_LOAD]), int(passive[ax, P_FRAME]), theta_meas)
     if passive[ax, P_FILTER] > 0:
@@ -224,7 +224,7 @@ def _passive_force(ax, load6, theta_meas, passive, extra, sos, zi, state):
     return f
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _integrate(ax, force, passive, state, dt):
     x1, v1, a1 = trapezoid_step(state[ax, S_PX], state[ax, S_PV], state[ax, S_PA], force,
                                 passive[ax, P_MASS], passive[ax, P_DAMP], passive[ax, P_STIFF], dt)

@@ -11,7 +11,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
 
 from ..rig import AXES, LOAD_CHANNELS, Rig
 from ..schedule import mode_samples
@@ -66,6 +65,8 @@ def rig_arrays(rig: Rig) -> tuple[np.ndarray, np.ndarray]:
 
 def butterworth_sos(cutoff: float, order: int, rate: float) -> np.ndarray:
     """Causal low-pass Butterworth as second-order sections (scipy)."""
+    from scipy import signal  # 0.8 s to import: only for recipes that filter
+
     sos = signal.butter(order, cutoff, btype="low", fs=rate, output="sos")
     if sos.shape[0] > MAX_SECTIONS:
         raise ValueError(f"filter order {order} needs more than {MAX_SECTIONS} sections")

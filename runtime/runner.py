@@ -20,7 +20,7 @@ from .. import __version__
 from ..rig import AXES, LOAD_CHANNELS, Rig
 from ..trials import TrialList
 from .backend import make_backend
-from .store import ResultsError, RunWriter, TrialRecord
+from .store import STORE_DTYPE, ResultsError, RunWriter, TrialRecord
 from .supervisor import Run, RunStopped, State, TrialOutcome, supervise
 
 
@@ -106,8 +106,7 @@ def root_attrs(src: RunSource, backend: str, device: str, seed: int, log: str = 
     }
 
 
-STORE_DTYPE = np.float32   # exact for the 16-bit sensor volts; ~1e-7 relative elsewhere
-COMPRESSION = {"compression": "lzf"}
+COMPRESSION = {"compression": "blosc-lz4", "compression_opts": 5}
 
 
 LOG_LEVELS = ("full", "control")
@@ -137,7 +136,7 @@ def trial_record(outcome: TrialOutcome, rig: Rig, log: str = "full") -> TrialRec
     rate = float(rig.control_rate)
     n = seg.steps
     exact = ("mode", "piv_trigger_time", "piv_host_time", "piv_teensy_time")  # times stay float64
-    d = {k: (v if k in exact else v.astype(STORE_DTYPE)) for k, v in seg.data.items()}
+    d = {k: (v if k in exact else v.astype(STORE_DTYPE, copy=False)) for k, v in seg.data.items()}
     empty4 = np.zeros((0, 4))
     get = lambda key, shape: d.get(key, np.zeros(shape))  # noqa: E731
     datasets: dict = {
@@ -194,12 +193,13 @@ def open_writer(src: RunSource, backend: str, device: str, seed: int, output: Op
     from ..errors import InputError, Location
     from .store import ResultsError
 
+    durable = backend != "sim"  # fsync on the rig; the sim's trials are regenerable from the seed
     if resume is None:
         path = output or default_path(results_dir, src.trials.recipe)
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             writer = RunWriter.create(path, root_attrs(src, backend, device, seed, log),
-                                      **COMPRESSION)
+                                      durable=durable, **COMPRESSION)
         except FileExistsError as exc:
             raise InputError("a results file (or its .parts folder) of that name exists; choose "
                              "another -o, or finish it with --resume", key="-o",
@@ -209,7 +209,7 @@ def open_writer(src: RunSource, backend: str, device: str, seed: int, output: Op
                              location=Location(str(path))) from None
         return writer, path, seed, set(), log
     try:
-        writer = RunWriter.resume(resume)
+        writer = RunWriter.resume(resume, durable=durable)
     except (ResultsError, OSError) as exc:
         raise InputError(f"cannot resume: {exc}", key="--resume",
                          location=Location(str(resume))) from None

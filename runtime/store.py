@@ -46,6 +46,7 @@ from pathlib import Path
 from typing import Any, Iterator, Mapping, NamedTuple
 
 import h5py
+import hdf5plugin  # registers the Blosc filter (and others) with HDF5 for reading and writing
 import numpy as np
 
 try:  # POSIX only; without it the single-writer lock is skipped
@@ -95,13 +96,14 @@ RESERVED_TRIAL_ATTRS = ("status", "exit_reason", "repeat", "params")
 EVENT_FIELDS = ("time", "state", "axis", "detail")
 
 _LIBVER = ("v108", "v110")  # readable by HDF5 >= 1.10; checksummed metadata
+STORE_DTYPE = np.float32   # samples: exact for the 16-bit sensor volts; ~1e-7 relative elsewhere
 _CHUNK_BYTES = 512 * 1024  # target chunk size (fits the default 1 MiB chunk cache)
 _ID_RE = re.compile(r"^\d{4,}$")
 _TMP_RE = re.compile(r"^\.(?P<base>.+)\.tmp-(?P<pid>\d+)-[0-9a-f]+$")
 _PART_RE = re.compile(r"^(?P<id>\d{4,})\.h5$")
 _STR = h5py.string_dtype("utf-8")
 _EVENT_DTYPE = np.dtype([("time", "f8"), ("state", _STR), ("axis", _STR), ("detail", _STR)])
-_COMPRESSIONS = ("gzip", "lzf")
+_COMPRESSIONS = ("blosc-lz4", "gzip", "lzf")
 
 
 # --------------------------------------------------------------------------- errors
@@ -339,14 +341,15 @@ def _os_error(final: Path, action: str, e: OSError) -> ResultsError:
     return ResultsError(f"{final}: cannot {action}: {_one_line(e)}")
 
 
-def _write_bytes(path: Path, data: memoryview) -> None:
-    """Write ``data`` to the (empty) file ``path`` with plain writes, then fsync."""
+def _write_bytes(path: Path, data: memoryview, durable: bool = True) -> None:
+    """Write ``data`` to the (empty) file ``path`` with plain writes, then fsync (if ``durable``)."""
     fd = os.open(path, os.O_WRONLY | os.O_TRUNC)
     try:
         view, done = memoryview(data), 0
         while done < len(view):
             done += os.write(fd, view[done:done + (8 << 20)])
-        os.fsync(fd)
+        if durable:
+            os.fsync(fd)
     finally:
         os.close(fd)
 
@@ -382,11 +385,14 @@ def _ensure_room(final: Path, needed: int, action: str, consequence: str) -> Non
 
 
 @contextmanager
-def _atomic_h5(final: Path, *, exclusive: bool = False, in_memory: bool = True) -> Iterator[h5py.File]:
+def _atomic_h5(final: Path, *, exclusive: bool = False, in_memory: bool = True,
+               durable: bool = True) -> Iterator[h5py.File]:
     """Yield a new HDF5 file that appears at ``final`` whole, or not at all.
 
     ``exclusive``: fail with FileExistsError instead of replacing ``final``.
     ``in_memory``: build the file in memory and write its bytes (see IN_MEMORY_BYTES).
+    ``durable``: fsync the file and its folder, so the rename survives a power cut
+    too (a killed process needs no fsync: the kernel has the bytes).
     """
     tmp = _tmp_path(final)
     try:
@@ -400,12 +406,13 @@ def _atomic_h5(final: Path, *, exclusive: bool = False, in_memory: bool = True) 
                 buf = io.BytesIO()
                 with h5py.File(buf, "w", libver=_LIBVER) as f:
                     yield f
-                _write_bytes(tmp, buf.getbuffer())
+                _write_bytes(tmp, buf.getbuffer(), durable)
                 del buf
             else:
                 with h5py.File(tmp, "w", libver=_LIBVER) as f:
                     yield f
-                _fsync_file(tmp)
+                if durable:
+                    _fsync_file(tmp)
         except OSError as e:
             if isinstance(e, ResultsError):
                 raise
@@ -427,7 +434,8 @@ def _atomic_h5(final: Path, *, exclusive: bool = False, in_memory: bool = True) 
                 os.unlink(tmp)
         else:
             os.replace(tmp, final)
-        _fsync_dir(final.parent)
+        if durable:
+            _fsync_dir(final.parent)
         done = True
     finally:
         if not done:
@@ -573,10 +581,24 @@ def _chunks(shape: tuple[int, ...], itemsize: int) -> tuple[tuple[int, ...], tup
     return chunks, maxshape
 
 
+def _h5_filter(comp: dict) -> dict:
+    """h5py ``create_dataset`` keywords of a compression spec.
+
+    ``blosc-lz4`` is Blosc (HDF5 filter 32001, via hdf5plugin) with LZ4 and its
+    own byte shuffle, one thread: 4-5x faster than lzf at a smaller size on
+    the rig's float32 samples (benchmarks/run.py).  Reading it needs the filter:
+    ``import hdf5plugin`` in Python, or ``HDF5_PLUGIN_PATH`` for other tools.
+    """
+    if comp["compression"] == "blosc-lz4":
+        shuffle = hdf5plugin.Blosc.SHUFFLE if comp.get("shuffle", True) else hdf5plugin.Blosc.NOSHUFFLE
+        return dict(hdf5plugin.Blosc(cname="lz4", clevel=comp["compression_opts"], shuffle=shuffle))
+    return comp
+
+
 def _create_dataset(group: h5py.Group, name: str, arr: np.ndarray, attrs: Mapping[str, Any], comp: dict) -> None:
     chunks, maxshape = _chunks(arr.shape, arr.dtype.itemsize)
     ds = group.create_dataset(
-        name, data=arr, chunks=chunks, maxshape=maxshape, fletcher32=True, **comp
+        name, data=arr, chunks=chunks, maxshape=maxshape, fletcher32=True, **_h5_filter(comp)
     )
     for k, v in attrs.items():
         ds.attrs[k] = _attr_for_dataset(v)
@@ -607,10 +629,16 @@ def _fill_trial(g: h5py.Group, rec: TrialRecord, flat: dict, events: np.ndarray,
 
 
 def _compression(compression: str, compression_opts: Any, shuffle: bool) -> dict:
+    """The JSON-able compression spec kept in the root attrs (see :func:`_h5_filter`)."""
     if compression not in _COMPRESSIONS:
         raise ValueError(
             f"compression {compression!r} is not supported; use one of {', '.join(_COMPRESSIONS)}"
         )
+    if compression == "blosc-lz4":
+        level = 5 if compression_opts is None else compression_opts
+        if isinstance(level, bool) or not isinstance(level, int) or not 0 <= level <= 9:
+            raise ValueError(f"blosc-lz4 compression_opts must be an int 0..9, got {compression_opts!r}")
+        return {"compression": "blosc-lz4", "compression_opts": level, "shuffle": bool(shuffle)}
     if compression == "gzip":
         level = 4 if compression_opts is None else compression_opts
         if isinstance(level, bool) or not isinstance(level, int) or not 0 <= level <= 9:
@@ -928,6 +956,9 @@ class RunWriter:
         self._lock_fd: int | None = None
         self._closed = False
         self._finalized = False
+        #: fsync every file and rename (power-cut safe); the sim turns it off (its trials
+        #: are regenerable from the seed, and a killed process loses nothing without it)
+        self.durable = True
 
     # ---- construction
 
@@ -940,10 +971,11 @@ class RunWriter:
         compression: str = "gzip",
         compression_opts: Any = 4,
         shuffle: bool = True,
+        durable: bool = True,
     ) -> "RunWriter":
         """Start a new run file (zero trials). Refuses to overwrite (FileExistsError)."""
         path = Path(path)
-        comp = _compression(compression, compression_opts if compression == "gzip" else None, shuffle)
+        comp = _compression(compression, None if compression == "lzf" else compression_opts, shuffle)
         missing = [k for k in REQUIRED_ROOT_ATTRS if k not in root_attrs]
         if missing:
             raise ValueError(f"{path}: root attrs missing {missing} (required: {', '.join(REQUIRED_ROOT_ATTRS)})")
@@ -979,12 +1011,14 @@ class RunWriter:
             raise ValueError(f"{path}: root attrs are not JSON-serialisable: {e}") from None
         _remove_stale_temps(path.parent, base=path.name)
         w = cls(path, attrs, comp, {})
+        w.durable = durable
         w._write_index(exclusive=True)
         w._lock()
         return w
 
     @classmethod
-    def resume(cls, path: str | os.PathLike, *, drop_broken: bool = False) -> "RunWriter":
+    def resume(cls, path: str | os.PathLike, *, drop_broken: bool = False,
+               durable: bool = True) -> "RunWriter":
         """Reopen a run (either form); root attrs and trials are kept.
 
         Part files that were written whole but not yet linked (killed between
@@ -1013,6 +1047,7 @@ class RunWriter:
         root["resumed"] = _to_json([*resumed, _now()])
 
         w = cls(path, root, comp, {})
+        w.durable = durable
         w._lock()
         try:
             _remove_stale_temps(w.parts)
@@ -1074,7 +1109,7 @@ class RunWriter:
         in_memory = raw <= IN_MEMORY_BYTES  # else HDF5 writes the file: check the room first
         if not in_memory:
             _ensure_room(part, raw, "write results", "nothing of this trial was written")
-        with _atomic_h5(part, in_memory=in_memory) as f:
+        with _atomic_h5(part, in_memory=in_memory, durable=self.durable) as f:
             f.attrs["format"] = PART_FORMAT
             f.attrs["format_version"] = FORMAT_VERSION
             f.attrs["trial_id"] = tid
@@ -1092,7 +1127,7 @@ class RunWriter:
             return self.path
         self._check_open()
         needed = self._check_space()
-        with _atomic_h5(self.path, in_memory=needed <= IN_MEMORY_BYTES) as out:
+        with _atomic_h5(self.path, in_memory=needed <= IN_MEMORY_BYTES, durable=self.durable) as out:
             _write_root_attrs(out, self._root)
             dest = out.create_group("trials")
             for tid in self.trial_ids():
@@ -1171,7 +1206,7 @@ class RunWriter:
         return needed
 
     def _write_index(self, *, exclusive: bool = False) -> None:
-        with _atomic_h5(self.path, exclusive=exclusive) as f:
+        with _atomic_h5(self.path, exclusive=exclusive, durable=self.durable) as f:
             _write_root_attrs(f, self._root)
             g = f.create_group("trials")
             for tid in self.trial_ids():
@@ -1182,7 +1217,7 @@ class RunWriter:
         src = _open_h5(self.path)
         try:
             for tid in tids:
-                with _atomic_h5(self.parts / f"{tid}.h5") as f:
+                with _atomic_h5(self.parts / f"{tid}.h5", durable=self.durable) as f:
                     f.attrs["format"] = PART_FORMAT
                     f.attrs["format_version"] = FORMAT_VERSION
                     f.attrs["trial_id"] = tid

@@ -106,8 +106,10 @@ def test_theta_encoder_quantisation(sine_run):
     outcome, _ = sine_run
     theta = outcome.segment.data["measured"][:, TH]
     step = 2 * math.pi / RIG.axes["theta"].encoder.counts_per_rev
-    counts = theta / step
-    assert np.max(np.abs(counts - np.round(counts))) < 1e-6
+    counts = theta.astype(float) / step
+    # recorded as float32 (the file's precision): ~1e-4 of a count at 1,700 counts, so
+    # well-quantised data sit within 1e-3 of whole counts; unquantised ones spread to 0.5
+    assert np.max(np.abs(counts - np.round(counts))) < 1e-3
     assert len(np.unique(np.round(counts))) > 1000        # it did move through many counts
     # the linear axes have no encoder model: the measurement is not on a 2 pi/20000 grid
     y = outcome.segment.data["measured"][:, Y] / step

@@ -1,7 +1,8 @@
 """The ``sim`` backend: the rig and the flow simulated, faster than real time.
 
-Deterministic with a seed: each RUNNING segment reseeds the noise from the
-run seed and the trial index, and HOLD seats the plant at rest at the start
+Deterministic with a seed: the noise table is drawn once from the run seed and
+each RUNNING segment seeds where it reads that table from the run seed and the
+trial index, and HOLD seats the plant at rest at the start
 position, so a trial's data depend only on the trial and the seed -- a
 resumed run equals an uninterrupted one.
 """
@@ -20,11 +21,13 @@ from ..backend import Segment
 from ..calibration import calibration_matrix
 from ..controller import Controller
 from ..plan import StepPlan, hold_plan
+from ..store import STORE_DTYPE
 from . import hydro as H
 from .loop import HYDRO_IDS, HYDRO_STATES, hydro_init, run_steps
 from .plant import GRAVITY, X_POS, noise_table, plant_params, trial_rng
 
 CHUNK_SECONDS = 20.0   # Ctrl-C is seen between chunks of compiled steps
+TABLE_STREAM = 0xFFFFFFFF  # the noise table's stream (segments use 0 and trial index + 1)
 
 
 class SimBackend:
@@ -47,6 +50,7 @@ class SimBackend:
         self.hydro = HYDRO_IDS["none"]
         self.lab_prev = np.zeros(6)
         self.raw_volts = raw_volts
+        self._noise: Optional[np.ndarray] = None
         self.time = 0.0
         self.brake = True
 
@@ -108,19 +112,17 @@ class SimBackend:
         n = plan.n
         volts_wanted = self.raw_volts if volts is None else volts
         n_sub = pp.n_sub
-        rng = trial_rng(self.seed, trial_seed)
-        table = noise_table(rng, pp.noise)
-        noise_state = rng.integers(1, 2 ** 63, size=1, dtype=np.uint64)
-        if record:
-            load = np.zeros((n, 6))
-            cmd, meas, vel, acc, hz = (np.zeros((n, 4)) for _ in range(5))
-            mode = np.zeros((n, 4), dtype=np.int8)
-            volts = np.zeros((n * n_sub if volts_wanted else n_sub, 6))
-        else:
-            load = np.zeros((1, 6))
-            cmd, meas, vel, acc, hz = (np.zeros((1, 4)) for _ in range(5))
-            mode = np.zeros((1, 4), dtype=np.int8)
-            volts = np.zeros((n_sub, 6))
+        if self._noise is None:  # the run's noise table, drawn once from the run seed
+            self._noise = noise_table(trial_rng(self.seed, TABLE_STREAM), pp.noise)
+        table = self._noise
+        noise_state = trial_rng(self.seed, trial_seed).integers(1, 2 ** 63, size=1, dtype=np.uint64)
+        # recorded in the results file's own precision (float32, as trial_record
+        # stores them): half the memory of float64 and no conversion copy
+        rows = n if record else 1
+        load = np.zeros((rows, 6), dtype=STORE_DTYPE)
+        cmd, meas, vel, acc, hz = (np.zeros((rows, 4), dtype=STORE_DTYPE) for _ in range(5))
+        mode = np.zeros((rows, 4), dtype=np.int8)
+        volts = np.zeros((n * n_sub if record and volts_wanted else n_sub, 6), dtype=STORE_DTYPE)
         status = np.zeros(1, dtype=np.int64)
         chunk = max(int(CHUNK_SECONDS / plan.dt), 1)
         done, code = 0, K.OK

@@ -176,13 +176,13 @@ def make_kin(x=0.0, y=0.0, theta=0.0, xd=0.0, yd=0.0, thetad=0.0,
 # --------------------------------------------------------------------------
 # geometry and kinematics shared by the models (one small function per effect)
 # --------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def chord_station(params, x_over_c):
     """``eta`` (distance ahead of the pivot along ``e_c``) of station ``x/c``."""
     return (params[P_PIVOT] - x_over_c) * params[P_CHORD]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pivot_flow(params, kin):
     """Relative flow at the pivot in body axes, ``(u_t, u_n)``.
 
@@ -201,13 +201,13 @@ def pivot_flow(params, kin):
     return u_t, u_n
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def normal_flow_at(u_n, thetad, eta):
     """Normal relative flow at chord station ``eta``: ``u_n - thetad eta``."""
     return u_n - thetad * eta
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def body_to_lab(f_n, f_t, theta):
     """Lab ``(Fx, Fy)`` of a force ``f_n e_n + f_t e_c``."""
     ct = math.cos(theta)
@@ -215,14 +215,14 @@ def body_to_lab(f_n, f_t, theta):
     return f_t * ct - f_n * st, f_t * st + f_n * ct
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def added_mass_per_span(params):
     """Flat-plate added mass per unit span, ``m_a = pi rho c^2 / 4``."""
     c = params[P_CHORD]
     return 0.25 * math.pi * params[P_RHO] * c * c
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def noncirculatory_normal(params, kin, u_t):
     """Non-circulatory (added-mass) normal force per span.
 
@@ -244,7 +244,7 @@ def noncirculatory_normal(params, kin, u_t):
                                           - kin[K_THETADD] * eta_mid)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def noncirculatory_moment(params, kin, u_t, n_nc):
     """Non-circulatory pitching moment about the pivot per span.
 
@@ -264,7 +264,7 @@ def noncirculatory_moment(params, kin, u_t, n_nc):
             - m_a * c * c / 32.0 * kin[K_THETADD])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def added_mass_matrix(params, theta, out9):
     """Added-mass matrix (lab frame, about the pivot, times span), row-major.
 
@@ -295,7 +295,7 @@ def added_mass_matrix(params, theta, out9):
     out9[8] = m * (eta * eta + c * c / 32.0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def write_planar_load(out6, span, fx, fy, mz):
     """Write a strip-theory (per unit span) planar load times span."""
     out6[L_FX] = fx * span
@@ -316,13 +316,13 @@ TH_X1, TH_X2, TH_W34, TH_WEFF, TH_S = range(5)
 THEODORSEN_N_STATES = 5
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def wagner_jones(s):
     """R. T. Jones' approximation of Wagner's function at reduced time ``s``."""
     return 1.0 - JONES_A1 * math.exp(-JONES_B1 * s) - JONES_A2 * math.exp(-JONES_B2 * s)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def lag_first_order_hold(x, w_old, w_new, lam_dt):
     """Exact update of ``xdot = lam (w - x)`` over one step, ``w`` linear in t.
 
@@ -339,7 +339,7 @@ def lag_first_order_hold(x, w_old, w_new, lam_dt):
     return w_new + (x - w_old) * e - (w_new - w_old) * phi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def wagner_effective_upwash(w, x1, x2):
     """Duhamel integral of the 3/4-chord upwash with Jones' Wagner function.
 
@@ -354,7 +354,7 @@ def wagner_effective_upwash(w, x1, x2):
     return (1.0 - JONES_A1 - JONES_A2) * w + JONES_A1 * x1 + JONES_A2 * x2
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def circulatory_normal(params, u_rel, w_eff):
     """Circulatory lift per span ``pi rho c U_rel w_eff`` (Kutta-Joukowski).
 
@@ -368,7 +368,7 @@ def circulatory_normal(params, u_rel, w_eff):
     return math.pi * params[P_RHO] * params[P_CHORD] * u_rel * w_eff
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def leading_edge_suction(params, w_eff, thetad):
     """Garrick's (1936) leading-edge suction per span, along ``+e_c``.
 
@@ -383,7 +383,7 @@ def leading_edge_suction(params, w_eff, thetad):
     return math.pi * params[P_RHO] * c * sig * sig
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def profile_drag(params, kin):
     """Profile drag per span along the relative flow at the pivot (lab frame).
 
@@ -396,7 +396,7 @@ def profile_drag(params, kin):
     return k * wx, k * wy
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def theodorsen_upwash(params, kin):
     """``(u_t, w_34)``: chordwise flow and 3/4-chord normal upwash.
 
@@ -407,7 +407,7 @@ def theodorsen_upwash(params, kin):
     return u_t, normal_flow_at(u_n, kin[K_THETAD], chord_station(params, 0.75))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def theodorsen_init(state, params, kin):
     """Start with the wake fully developed for the current kinematics.
 
@@ -423,7 +423,7 @@ def theodorsen_init(state, params, kin):
     state[TH_S] = 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def theodorsen_step(state, params, kin, dt, out6):
     """Advance the Jones wake states to ``t + dt`` and write the load there.
 
@@ -469,7 +469,7 @@ FP_ALPHA, FP_CN, FP_XCP = range(3)
 FLAT_PLATE_N_STATES = 3
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def flat_plate_cn(alpha, cd90):
     """Flat-plate normal-force coefficient for any angle of attack.
 
@@ -482,7 +482,7 @@ def flat_plate_cn(alpha, cd90):
     return cd90 * s / (0.56 + 0.44 * abs(s))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def flat_plate_xcp(alpha):
     """Centre of pressure ``x_cp / c`` behind the geometric leading edge.
 
@@ -498,7 +498,7 @@ def flat_plate_xcp(alpha):
     return 1.0 - d
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def flat_plate_init(state, params, kin):
     """The flat plate has no memory; reset the diagnostics."""
     state[FP_ALPHA] = 0.0
@@ -506,7 +506,7 @@ def flat_plate_init(state, params, kin):
     state[FP_XCP] = XCP_0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def flat_plate_step(state, params, kin, dt, out6):
     """Quasi-steady load at ``t + dt`` (``dt`` unused: no wake memory).
 
@@ -547,13 +547,13 @@ def flat_plate_step(state, params, kin, dt, out6):
 NONE_N_STATES = 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def none_init(state, params, kin):
     """No fluid: nothing to initialise."""
     return
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def none_step(state, params, kin, dt, out6):
     """No fluid (in air): zero load; the payload's inertia is handled elsewhere."""
     for i in range(6):

@@ -22,7 +22,7 @@ HYDRO_STATES = max(H.MODELS[name].n_states for name in HYDRO_IDS)
 THETA = 3
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def hydro_init(model, hs, hp, kin):
     if model == 0:
         H.theodorsen_init(hs, hp, kin)
@@ -32,7 +32,7 @@ def hydro_init(model, hs, hp, kin):
         H.none_init(hs, hp, kin)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def hydro_step(model, hs, hp, kin, dt, out6):
     if model == 0:
         H.theodorsen_step(hs, hp, kin, dt, out6)
@@ -42,7 +42,7 @@ def hydro_step(model, hs, hp, kin, dt, out6):
         H.none_step(hs, hp, kin, dt, out6)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def kinematics(ps, kin):
     """The foil moves as the measured rig: X, Y, theta and their derivatives."""
     kin[0], kin[1], kin[2] = ps[0, X_POS], ps[1, X_POS], ps[THETA, X_POS]
@@ -60,15 +60,30 @@ def run_steps(k0, k1, traj, mode, weight, passive, extra, sos, zi, travel, cmap,
     """Run steps [k0, k1); returns the index of the last step run (k1 - 1 unless a
     fault stopped it, in which case ``status_out[0]`` holds the status).
     Each step's sensor noise is a random block of ``noise_table`` (see plant.noise_rows)."""
-    volts = np.empty((n_sub, 6))
-    scratch = np.empty(6)
-    fluid = np.empty(6)
-    lab = np.empty(6)
-    kin = np.empty(9)
-    load = np.empty(6)
-    hz = np.empty(4)
-    u = np.empty(4)
-    meas = np.empty(4)
+    return _steps(k0, k1, traj, mode, weight, passive, extra, sos, zi, travel, cmap, dt,
+                  bias_est, calib, cstate,
+                  ps, delay_buf, phi, gamma, omega, zeta, counts, payload, calib_inv, bias_true,
+                  noise_table, noise_state, range_volts, lsb, n_sub, hydro_model, hs, hp, lab_prev,
+                  rec_load, rec_cmd, rec_meas, rec_vel, rec_acc, rec_mode, rec_hz, rec_volts,
+                  record, record_volts, status_out,
+                  np.empty((n_sub, 6)), np.empty(6), np.empty(6), np.empty(6), np.empty(9),
+                  np.empty(6), np.empty(4), np.empty(4), np.empty(4))
+
+
+# The per-step functions it calls are inlined (``inline="always"``) and the loop
+# is compiled without numba's reference counting (``_nrt=False``: it allocates
+# nothing, every array is the caller's): the atomic incref/decref of each array
+# argument on each inlined call were ~40 % of a step (672 -> 427 ns per step on
+# passive-pitch-validation, identical output).  The scratch arrays come from
+# run_steps above.
+@njit(cache=True, _nrt=False)
+def _steps(k0, k1, traj, mode, weight, passive, extra, sos, zi, travel, cmap, dt,
+           bias_est, calib, cstate,
+           ps, delay_buf, phi, gamma, omega, zeta, counts, payload, calib_inv, bias_true,
+           noise_table, noise_state, range_volts, lsb, n_sub, hydro_model, hs, hp, lab_prev,
+           rec_load, rec_cmd, rec_meas, rec_vel, rec_acc, rec_mode, rec_hz, rec_volts,
+           record, record_volts, status_out,
+           volts, scratch, fluid, lab, kin, load, hz, u, meas):
     D = delay_buf.shape[1]
     for k in range(k0, k1):
         # 1. servos follow the command issued D steps ago

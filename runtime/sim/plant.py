@@ -94,7 +94,7 @@ def plant_params(rig: Rig, calib: np.ndarray) -> PlantParams:
                        2 * s.range / 2 ** s.resolution_bits, n_sub)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def servo_step(ps, u, phi, gamma, omega, zeta, dt):
     """Advance each axis's servo one control step toward its (delayed) command ``u``;
     the acceleration is the mean over the step (exact for the discretised model)."""
@@ -106,7 +106,7 @@ def servo_step(ps, u, phi, gamma, omega, zeta, dt):
         ps[i, X_ACC] = (vn - v) / dt
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def encoder_reading(x, counts):
     """What the encoder reports: the angle quantised to whole counts."""
     if counts <= 0:
@@ -115,7 +115,7 @@ def encoder_reading(x, counts):
     return math.floor(x / step + 0.5) * step
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sensor_load(fluid6, ps, payload, out6):
     """Load the sensor carries (lab frame): fluid + weight - payload inertia."""
     out6[0] = fluid6[0] - payload[0] * ps[0, X_ACC]
@@ -126,29 +126,37 @@ def sensor_load(fluid6, ps, payload, out6):
     out6[5] = fluid6[5] - payload[3] * ps[3, X_ACC]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sensor_volts(lab_prev, lab_now, theta, calib_inv, bias, noise_sub, range_volts, lsb, out_sub,
                  f):
     """Volts of the ``n_sub`` sensor samples of one step: the load interpolated over
     the step, rotated into the sensor frame, inverse-calibrated, biased, plus the
-    white noise ``noise_sub`` (n_sub, 6) volts, clipped and quantised.  ``f`` is
-    a 6-element scratch array (no allocation per step)."""
+    white noise ``noise_sub`` (n_sub, 6) volts, clipped and rounded to the DAQ's
+    nearest code.  ``f`` is a 6-element scratch array (no allocation per step).
+
+    Rotation and calibration are linear, so they are applied to the step's two
+    end loads and the samples interpolate the volts (2 instead of n_sub 6x6
+    products)."""
     n = out_sub.shape[0]
     c, s = math.cos(theta), math.sin(theta)
-    for j in range(n):
-        a = (j + 1.0) / n
-        for ch in range(6):
-            f[ch] = (1 - a) * lab_prev[ch] + a * lab_now[ch]
-        # lab -> sensor frame: rotate by -theta about Z
-        fx, fy, mx, my = f[0], f[1], f[3], f[4]
-        f[0], f[1] = c * fx + s * fy, -s * fx + c * fy
-        f[3], f[4] = c * mx + s * my, -s * mx + c * my
-        for r in range(6):
-            v = bias[r] + noise_sub[j, r]
-            for k in range(6):
-                v += calib_inv[r, k] * f[k]
-            v = min(max(v, -range_volts), range_volts - lsb)
-            out_sub[j, r] = math.floor(v / lsb + 0.5) * lsb
+    # lab -> sensor frame: rotate by -theta about Z, at both ends of the step
+    p0, p1 = c * lab_prev[0] + s * lab_prev[1], -s * lab_prev[0] + c * lab_prev[1]
+    p3, p4 = c * lab_prev[3] + s * lab_prev[4], -s * lab_prev[3] + c * lab_prev[4]
+    q0, q1 = c * lab_now[0] + s * lab_now[1], -s * lab_now[0] + c * lab_now[1]
+    q3, q4 = c * lab_now[3] + s * lab_now[4], -s * lab_now[3] + c * lab_now[4]
+    p2, p5, q2, q5 = lab_prev[2], lab_prev[5], lab_now[2], lab_now[5]
+    per_code = 1.0 / lsb
+    top = range_volts - lsb
+    for r in range(6):
+        a = calib_inv[r]
+        v0 = a[0] * p0 + a[1] * p1 + a[2] * p2 + a[3] * p3 + a[4] * p4 + a[5] * p5
+        v1 = a[0] * q0 + a[1] * q1 + a[2] * q2 + a[3] * q3 + a[4] * q4 + a[5] * q5
+        f[r] = v1 - v0
+        v0 += bias[r]
+        for j in range(n):
+            v = v0 + ((j + 1.0) / n) * f[r] + noise_sub[j, r]
+            v = min(max(v, -range_volts), top)
+            out_sub[j, r] = np.rint(v * per_code) * lsb
 
 
 def noise_block(rng: np.random.Generator, steps: int, n_sub: int, rms: float) -> np.ndarray:
@@ -176,7 +184,7 @@ def noise_table(rng: np.random.Generator, rms: float, rows: int = NOISE_ROWS) ->
     return rng.standard_normal((rows, 6)) * rms if rms > 0 else np.zeros((rows, 6))
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def noise_rows(table, state, n_sub):
     """A random (n_sub, 6) block of ``table``; ``state`` (uint64[1]) is an xorshift64*."""
     x = state[0]
