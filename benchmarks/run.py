@@ -7,10 +7,11 @@ import and cache-loading costs are counted where a user would pay them):
 
 - compile throughput (trials/s, envelope checks included) on a 100,000-trial grid;
 - simulation speed (simulated s per wall s) per paper recipe, end to end through
-  ``cps run`` (compile + simulate + write HDF5);
+  ``cps run`` (process start, compile, simulate, write and consolidate the HDF5),
+  pinned to one core with ``taskset``;
 - the whole paper campaign end to end, and its peak memory;
 - HDF5 write rate of the results store;
-- parallel speed-up of ``--workers 2``;
+- parallel speed-up of ``--workers 2`` on a 168-trial sweep and on one recipe;
 - loop timing of the emulated daq path (when the daq backend is installed).
 
 Targets (issue 6) are printed beside the figures.  Not a test: timing depends
@@ -88,18 +89,23 @@ def bench_compile(tmp: Path) -> dict:
             "target_trials_per_s": 20000}
 
 
-def rig_seconds(recipe: str) -> float:
-    out = subprocess.run([CPS, "check", str(ROOT / "recipes" / f"{recipe}.yaml")],
+def rig_seconds(recipe: str, overrides=()) -> float:
+    out = subprocess.run([CPS, "check", str(ROOT / "recipes" / f"{recipe}.yaml"), *overrides],
                          capture_output=True, text=True, check=True)
     h, m, s = out.stdout.rsplit("(", 1)[1].split(",")[1].split()[0].split(":")
     return int(h) * 3600 + int(m) * 60 + int(s)
 
 
-def bench_recipe(recipe: str, tmp: Path, extra=()) -> dict:
+ONE_CORE = ["taskset", "-c", "0"] if shutil.which("taskset") else []
+
+
+def bench_recipe(recipe: str, tmp: Path, extra=(), one_core: bool = True) -> dict:
+    """``cps run`` of a shipped recipe, pinned to one core (``taskset``) unless ``one_core=False``."""
     out = tmp / f"{recipe}.h5"
-    wall, rss, _ = timed([CPS, "run", str(ROOT / "recipes" / f"{recipe}.yaml"), "--backend", "sim",
-                          "-o", str(out), *extra])
-    simulated = rig_seconds(recipe)
+    pin = ONE_CORE if one_core else []
+    wall, rss, _ = timed([*pin, CPS, "run", str(ROOT / "recipes" / f"{recipe}.yaml"), "--backend",
+                          "sim", "-o", str(out), *extra])
+    simulated = rig_seconds(recipe, [a for a in extra if a.startswith("sweep.") or a == "--set"])
     size = out.stat().st_size
     out.unlink()
     return {"recipe": recipe, "rig_seconds": simulated, "wall_seconds": wall,
@@ -136,12 +142,21 @@ print(5 * raw / 1e6, dt, fin)
     return {"raw_mb": mb, "write_mb_per_s": mb / dt, "finalize_s": fin}
 
 
+PARALLEL_SWEEP = ["--set", "sweep.repeats=12"]   # passive-pitch-validation x 4: 168 trials
+
+
 def bench_parallel(tmp: Path) -> dict:
+    """A design-space sweep (168 trials, 5.9 h of rig time), serial vs ``--workers 2``, on
+    both cores; and the 42-trial recipe, where worker start-up (~1.5 s) weighs more."""
     recipe = "passive-pitch-validation"
-    serial = bench_recipe(recipe, tmp, ["--trials", "0-11"])
-    two = bench_recipe(recipe, tmp, ["--trials", "0-11", "--workers", "2"])
-    return {"trials": 12, "serial_s": serial["wall_seconds"], "workers2_s": two["wall_seconds"],
-            "speedup": serial["wall_seconds"] / two["wall_seconds"], "target_speedup": 1.8}
+    out = {"target_speedup": 1.8}
+    for label, extra in (("sweep168", PARALLEL_SWEEP), ("recipe42", [])):
+        serial = bench_recipe(recipe, tmp, extra, one_core=False)
+        two = bench_recipe(recipe, tmp, [*extra, "--workers", "2"], one_core=False)
+        out[label] = {"serial_s": serial["wall_seconds"], "workers2_s": two["wall_seconds"],
+                      "speedup": serial["wall_seconds"] / two["wall_seconds"],
+                      "peak_rss_mb": two["peak_rss_mb"]}
+    return out
 
 
 def bench_daq(tmp: Path) -> dict:
@@ -165,8 +180,9 @@ def main() -> None:
                      "when": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        subprocess.run([CPS, "check", str(ROOT / "recipes" / "locomotion.yaml")], check=True,
-                       capture_output=True)  # warm the numba cache outside the timings
+        subprocess.run([CPS, "run", str(ROOT / "recipes" / "locomotion.yaml"), "--backend", "sim",
+                        "-o", str(tmp / "warm.h5")], check=True,
+                       capture_output=True)  # compile the numba cache outside the timings
         results["compile"] = bench_compile(tmp)
         results["store"] = bench_store(tmp)
         results["recipes"] = [bench_recipe(r, tmp) for r in
@@ -194,9 +210,10 @@ def main() -> None:
         k = results["campaign"]
         print(f"campaign    {k['rig_seconds']:.0f} s rig time in {k['wall_seconds']:.1f} s "
               f"({k['x_real_time']:.0f}x; target < 60 s), peak {k['peak_rss_mb']:.0f} MB (target <= 500)")
-    p = results["parallel"]
-    print(f"parallel    12 trials: serial {p['serial_s']:.1f} s, --workers 2 {p['workers2_s']:.1f} s "
-          f"= {p['speedup']:.2f}x (target >= 1.8)")
+    for label, p in results["parallel"].items():
+        if isinstance(p, dict):
+            print(f"parallel    {label}: serial {p['serial_s']:.1f} s, --workers 2 {p['workers2_s']:.1f} s "
+                  f"= {p['speedup']:.2f}x (target >= 1.8), peak {p['peak_rss_mb']:.0f} MB")
     print(f"daq         {results['daq_emulated']}")
     print(f"wrote {args.output}")
 

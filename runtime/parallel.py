@@ -4,8 +4,9 @@ Every trial is independent on the sim backend (HOLD seats the plant at rest,
 the noise is seeded by the run seed and the trial index, the tare is seeded
 too), so a trial run in a worker gives the same record as in a serial run.
 Each task runs the whole supervisor for one trial -- HOMING, CALIBRATE,
-MOVE_TO_START, HOLD, RUNNING, SAVE -- and returns its :class:`TrialRecord`;
-the one writer stays in the calling process, so resume works the same and a
+MOVE_TO_START, HOLD, RUNNING, SAVE -- and returns its part file, built and
+compressed in the worker (:func:`store.build_part`); the one writer stays in
+the calling process and only places the bytes, so resume works the same and a
 lost worker costs only the rerun of its trial.
 """
 
@@ -19,7 +20,7 @@ from typing import Callable, Iterable, Iterator, Optional
 
 from ..rig import Rig
 from ..trials import Trial
-from .store import TrialRecord
+from .store import TrialPart, TrialRecord, build_part
 from .supervisor import Run, RunStopped, TrialOutcome, supervise
 
 
@@ -33,11 +34,13 @@ class TrialTask:
     seed: int
     backend: str = "sim"
     log: str = "control"
+    run_name: str = ""            # the results file's name (recorded in the part file)
+    compression: Optional[dict] = None  # the run's compression spec (RunWriter.compression)
 
 
 @dataclass
 class TaskResult:
-    record: TrialRecord
+    record: TrialRecord | TrialPart   # a part (compressed here) unless too large to build in memory
     status: str
     simulated_seconds: float
     stopped: Optional[RunStopped] = None
@@ -62,15 +65,18 @@ def run_task(task: TrialTask) -> TaskResult:
     outcomes: list[TrialOutcome] = []
     stopped = supervise(Run(rig, be, [trial], outcomes.append))
     outcome = outcomes[0]
-    return TaskResult(trial_record(outcome, rig, task.log), outcome.status,
-                      outcome.segment.steps / rig.control_rate, stopped)
+    record = trial_record(outcome, rig, task.log)
+    if task.compression is not None:  # compress and checksum here, in parallel
+        record = build_part(record, task.run_name, task.compression) or record
+    return TaskResult(record, outcome.status, outcome.segment.steps / rig.control_rate, stopped)
 
 
 def tasks_for(trials: Iterable[Trial], rig: Rig, rig_dir: Path, seed: int,
-              backend: str = "sim", log: str = "control") -> list[TrialTask]:
+              backend: str = "sim", log: str = "control", run_name: str = "",
+              compression: Optional[dict] = None) -> list[TrialTask]:
     rig_json = rig.model_dump_json()
-    return [TrialTask(t.model_dump_json(), rig_json, str(rig_dir), seed, backend, log)
-            for t in trials]
+    return [TrialTask(t.model_dump_json(), rig_json, str(rig_dir), seed, backend, log, run_name,
+                      compression) for t in trials]
 
 
 class _LocalPool:
@@ -86,10 +92,14 @@ class _LocalPool:
         return self.pool.submit(run_task, task)
 
     def completed(self, futures: list) -> Iterator[Future]:
+        """Yield futures as they finish; takes the list over (empties it), so a result
+        is freed as soon as the caller has saved it (a run's records would not fit)."""
         pending = set(futures)
+        futures.clear()
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            yield from done
+            while done:
+                yield done.pop()
 
     def close(self, cancel: bool = False) -> None:
         self.pool.shutdown(wait=not cancel, cancel_futures=cancel)
@@ -114,9 +124,14 @@ class _DaskPool:
         return self.client.submit(run_task, task, pure=False, retries=2)
 
     def completed(self, futures: list):
+        """As :meth:`_LocalPool.completed`; each result is released on the cluster too."""
         from dask.distributed import as_completed
 
-        yield from as_completed(futures)
+        queue = as_completed(futures)
+        futures.clear()
+        for fut in queue:
+            yield fut
+            fut.release()
 
     def close(self, cancel: bool = False) -> None:
         self.client.close()
@@ -135,9 +150,11 @@ def run_parallel(tasks: list[TrialTask], pool, save: Callable[[TaskResult], None
     try:
         for fut in pool.completed(futures):
             result = fut.result()
+            del fut  # the completed future held the result: let it go once it is saved
             save(result)
-            if result.stopped is not None:
-                stopped = result.stopped
+            stopped = result.stopped
+            del result
+            if stopped is not None:
                 break
     except BaseException:
         pool.close(cancel=True)

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..rig import AXES, LOAD_CHANNELS, Rig
 from ..schedule import mode_samples
-from ..trials import AxisPlan, Trial
+from ..trials import MODE_CODES, AxisPlan, Trial
 from . import kernel as K
 
 SIGNAL_KIND = {"position": 0, "velocity": 1, "acceleration": 2}
@@ -119,11 +119,14 @@ def trial_plan(trial: Trial, rig: Rig) -> StepPlan:
             traj[:, i, 0] = x
             traj[:, i, 1] = np.where(moving, v, 0.0)
             traj[:, i, 2] = np.where(moving, a, 0.0)
-        ms = mode_samples(plan, t - tl.settle_before, tl.duration, tl.duration + tl.settle_after)
-        mode[:, i] = ms.mode
-        weight[:, i, K.W_VALUE] = ms.weight
-        weight[:, i, K.W_RATE] = ms.rate
-        weight[:, i, K.W_RATE2] = ms.rate2
+        if plan.switches:
+            ms = mode_samples(plan, t - tl.settle_before, tl.duration, tl.duration + tl.settle_after)
+            mode[:, i] = ms.mode
+            weight[:, i, K.W_VALUE] = ms.weight
+            weight[:, i, K.W_RATE] = ms.rate
+            weight[:, i, K.W_RATE2] = ms.rate2
+        else:  # one mode throughout, no blend: what mode_samples gives, without the arrays
+            mode[:, i] = MODE_CODES[plan.start_mode]
         passive[i] = _passive_row(plan, rig, sos[i], extra[i])
         start[i] = plan.start_position
     travel, cmap = rig_arrays(rig)

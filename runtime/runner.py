@@ -20,7 +20,7 @@ from .. import __version__
 from ..rig import AXES, LOAD_CHANNELS, Rig
 from ..trials import TrialList
 from .backend import make_backend
-from .store import STORE_DTYPE, ResultsError, RunWriter, TrialRecord
+from .store import STORE_DTYPE, ResultsError, RunWriter, TrialPart, TrialRecord
 from .supervisor import Run, RunStopped, State, TrialOutcome, supervise
 
 
@@ -249,9 +249,12 @@ def run_trials(src: RunSource, *, backend: str = "sim", device: str = "sim", see
     todo = [t for t in trials if t.id not in done]
     report.skipped = [t.id for t in trials if t.id in done]
 
-    def save_record(record: TrialRecord, status: str, seconds: float) -> None:
+    def save_record(record: TrialRecord | TrialPart, status: str, seconds: float) -> None:
         try:
-            writer.write_trial(record)
+            if isinstance(record, TrialPart):  # built (compressed) by a worker
+                writer.write_part(record)
+            else:
+                writer.write_trial(record)
         except ResultsError as exc:  # a full disk, a folder made read-only: stop the run
             raise SaveFailed(f"cannot save trial {record.trial_id}: {exc}") from None
         report.ran.append(record.trial_id)
@@ -269,8 +272,9 @@ def run_trials(src: RunSource, *, backend: str = "sim", device: str = "sim", see
                 on_state(State.SAVE, None, len(report.ran), len(todo))
 
             pool = make_pool(workers, scheduler)
-            report.stopped = run_parallel(tasks_for(todo, src.rig, src.rig_dir, seed, log=log),
-                                          pool, save_result)
+            tasks = tasks_for(todo, src.rig, src.rig_dir, seed, log=log, run_name=path.name,
+                              compression=writer.compression)
+            report.stopped = run_parallel(tasks, pool, save_result)
         else:
             be = make_backend(backend, src.rig, src.rig_dir, seed=seed, device=device,
                               raw_volts=(log == "full"), **(backend_options or {}))

@@ -61,7 +61,9 @@ __all__ = [
     "STATUSES",
     "AXES",
     "REQUIRED_ROOT_ATTRS",
+    "TrialPart",
     "TrialRecord",
+    "build_part",
     "TrialSummary",
     "RunWriter",
     "ResultsError",
@@ -394,53 +396,81 @@ def _atomic_h5(final: Path, *, exclusive: bool = False, in_memory: bool = True,
     ``durable``: fsync the file and its folder, so the rename survives a power cut
     too (a killed process needs no fsync: the kernel has the bytes).
     """
-    tmp = _tmp_path(final)
-    try:
-        os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
-    except OSError as e:
-        raise _os_error(final, "write results", e) from None
+    if in_memory:
+        buf = io.BytesIO()
+        with h5py.File(buf, "w", libver=_LIBVER) as f:
+            yield f
+        _atomic_bytes(final, buf.getbuffer(), exclusive=exclusive, durable=durable)
+        return
+    tmp = _new_tmp(final)
     done = False
     try:
         try:
-            if in_memory:
-                buf = io.BytesIO()
-                with h5py.File(buf, "w", libver=_LIBVER) as f:
-                    yield f
-                _write_bytes(tmp, buf.getbuffer(), durable)
-                del buf
-            else:
-                with h5py.File(tmp, "w", libver=_LIBVER) as f:
-                    yield f
-                if durable:
-                    _fsync_file(tmp)
+            with h5py.File(tmp, "w", libver=_LIBVER) as f:
+                yield f
+            if durable:
+                _fsync_file(tmp)
         except OSError as e:
             if isinstance(e, ResultsError):
                 raise
             raise _os_error(final, "write results", e) from e
-        if exclusive:
-            try:
-                os.link(tmp, final)  # atomic "create if absent"
-            except FileExistsError:
-                raise FileExistsError(
-                    errno.EEXIST, "results file already exists; use RunWriter.resume", str(final)
-                ) from None
-            except OSError:  # no hard links on this filesystem
-                if final.exists():
-                    raise FileExistsError(
-                        errno.EEXIST, "results file already exists; use RunWriter.resume", str(final)
-                    ) from None
-                os.replace(tmp, final)
-            else:
-                os.unlink(tmp)
-        else:
-            os.replace(tmp, final)
-        if durable:
-            _fsync_dir(final.parent)
+        _place(tmp, final, exclusive, durable)
         done = True
     finally:
         if not done:
             with suppress(OSError):
                 os.unlink(tmp)
+
+
+def _atomic_bytes(final: Path, data: memoryview | bytes, *, exclusive: bool = False,
+                  durable: bool = True, tmp: Path | None = None) -> None:
+    """Write a file's whole contents so that it appears at ``final`` whole, or not at all
+    (into ``tmp`` from :func:`_new_tmp` if the caller reserved it already)."""
+    tmp = tmp or _new_tmp(final)
+    done = False
+    try:
+        try:
+            _write_bytes(tmp, data, durable)
+        except OSError as e:
+            raise _os_error(final, "write results", e) from e
+        _place(tmp, final, exclusive, durable)
+        done = True
+    finally:
+        if not done:
+            with suppress(OSError):
+                os.unlink(tmp)
+
+
+def _new_tmp(final: Path) -> Path:
+    tmp = _tmp_path(final)
+    try:
+        os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666))
+    except OSError as e:
+        raise _os_error(final, "write results", e) from None
+    return tmp
+
+
+def _place(tmp: Path, final: Path, exclusive: bool, durable: bool) -> None:
+    """Move the finished ``tmp`` to ``final`` (atomically; ``exclusive``: only if absent)."""
+    if exclusive:
+        try:
+            os.link(tmp, final)  # atomic "create if absent"
+        except FileExistsError:
+            raise FileExistsError(
+                errno.EEXIST, "results file already exists; use RunWriter.resume", str(final)
+            ) from None
+        except OSError:  # no hard links on this filesystem
+            if final.exists():
+                raise FileExistsError(
+                    errno.EEXIST, "results file already exists; use RunWriter.resume", str(final)
+                ) from None
+            os.replace(tmp, final)
+        else:
+            os.unlink(tmp)
+    else:
+        os.replace(tmp, final)
+    if durable:
+        _fsync_dir(final.parent)
 
 
 # --------------------------------------------------------------------------- writing trials
@@ -939,6 +969,44 @@ def _inspect_part(part: Path, tid: str) -> str:
         f.close()
 
 
+class TrialPart(NamedTuple):
+    """One trial's part file, whole, as bytes: what a worker sends the run's writer."""
+
+    trial_id: str
+    status: str
+    image: bytes
+
+
+def _raw_bytes(flat: dict, events: np.ndarray) -> int:
+    return (1 << 20) + events.nbytes + sum(a.nbytes for a, _ in flat.values())
+
+
+def _fill_part(f: h5py.File, rec: TrialRecord, tid: str, flat: dict, events: np.ndarray,
+               run_name: str, comp: dict) -> None:
+    f.attrs["format"] = PART_FORMAT
+    f.attrs["format_version"] = FORMAT_VERSION
+    f.attrs["trial_id"] = tid
+    f.attrs["run"] = run_name
+    f.attrs["written"] = _now()
+    _fill_trial(f.create_group(f"trials/{tid}"), rec, flat, events, comp)
+
+
+def build_part(rec: TrialRecord, run_name: str, comp: dict) -> TrialPart | None:
+    """The part file of ``rec`` built in memory (validated, compressed, checksummed), or
+    None when it is larger than IN_MEMORY_BYTES (then the writer lets HDF5 write it).
+
+    Pure apart from the clock: no disk.  Workers call it so that compression runs
+    in parallel; the writer only places the bytes (:meth:`RunWriter.write_part`).
+    """
+    tid, flat, events = _prepare(rec)
+    if _raw_bytes(flat, events) > IN_MEMORY_BYTES:
+        return None
+    buf = io.BytesIO()
+    with h5py.File(buf, "w", libver=_LIBVER) as f:
+        _fill_part(f, rec, tid, flat, events, run_name, comp)
+    return TrialPart(tid, rec.status, buf.getvalue())
+
+
 class RunWriter:
     """Writes one run, trial by trial, so that completed trials survive any crash.
 
@@ -959,6 +1027,11 @@ class RunWriter:
         #: fsync every file and rename (power-cut safe); the sim turns it off (its trials
         #: are regenerable from the seed, and a killed process loses nothing without it)
         self.durable = True
+
+    @property
+    def compression(self) -> dict:
+        """The compression spec of this run's datasets (for :func:`build_part` in workers)."""
+        return dict(self._comp)
 
     # ---- construction
 
@@ -1103,21 +1176,37 @@ class RunWriter:
     def write_trial(self, rec: TrialRecord) -> None:
         """Store one trial atomically; an existing id (e.g. a faulted trial re-run) is replaced."""
         self._check_open()
-        tid, flat, events = _prepare(rec)
-        part = self.parts / f"{tid}.h5"
-        raw = (1 << 20) + events.nbytes + sum(a.nbytes for a, _ in flat.values())
-        in_memory = raw <= IN_MEMORY_BYTES  # else HDF5 writes the file: check the room first
-        if not in_memory:
-            _ensure_room(part, raw, "write results", "nothing of this trial was written")
-        with _atomic_h5(part, in_memory=in_memory, durable=self.durable) as f:
-            f.attrs["format"] = PART_FORMAT
-            f.attrs["format_version"] = FORMAT_VERSION
-            f.attrs["trial_id"] = tid
-            f.attrs["run"] = self.path.name
-            f.attrs["written"] = _now()
-            _fill_trial(f.create_group(f"trials/{tid}"), rec, flat, events, self._comp)
+        path = self.parts / f"{_norm_id(rec.trial_id)}.h5"
+        tmp = _new_tmp(path)  # first: a read-only folder fails before any work
+        try:
+            part = build_part(rec, self.path.name, self._comp)
+        except BaseException:
+            with suppress(OSError):
+                os.unlink(tmp)
+            raise
+        if part is not None:
+            _atomic_bytes(path, part.image, durable=self.durable, tmp=tmp)
+            self._linked(part.trial_id, part.status)
+            return
+        os.unlink(tmp)
+        tid, flat, events = _prepare(rec)  # too large to build in memory: HDF5 writes the file
+        _ensure_room(path, _raw_bytes(flat, events), "write results", "nothing of this trial was written")
+        with _atomic_h5(path, in_memory=False, durable=self.durable) as f:
+            _fill_part(f, rec, tid, flat, events, self.path.name, self._comp)
+        self._linked(tid, rec.status)
+
+    def write_part(self, part: TrialPart) -> None:
+        """Store a trial built by :func:`build_part` (e.g. in a worker process)."""
+        self._check_open()
+        tid = _norm_id(part.trial_id)
+        if part.status not in STATUSES:
+            raise ValueError(f"trial {tid}: status {part.status!r} is not one of {', '.join(STATUSES)}")
+        _atomic_bytes(self.parts / f"{tid}.h5", part.image, durable=self.durable)
+        self._linked(tid, part.status)
+
+    def _linked(self, tid: str, status: str) -> None:
         new = tid not in self._trials
-        self._trials[tid] = rec.status
+        self._trials[tid] = status
         if new:  # links are by name: a replaced part needs no new index
             self._write_index()
 

@@ -129,7 +129,7 @@ def one_line_results_error(excinfo) -> str:
 
 @pytest.mark.parametrize(
     "compression, opts",
-    [("gzip", 4), ("gzip", 1), ("lzf", None)],
+    [("blosc-lz4", 5), ("blosc-lz4", 9), ("gzip", 4), ("gzip", 1), ("lzf", None)],
 )
 def test_round_trip_of_one_trial(tmp_path, compression, opts):
     path = tmp_path / "run.h5"
@@ -167,9 +167,13 @@ def test_round_trip_of_one_trial(tmp_path, compression, opts):
         for name in names:
             ds = g[name]
             assert ds.chunks is not None, name
-            assert ds.compression == compression, name
-            if opts is not None:
-                assert ds.compression_opts == opts, name
+            if compression == "blosc-lz4":  # HDF5 filter 32001 (hdf5plugin): lz4, byte shuffle
+                clevel, shuffle, codec = ds._filters["32001"][4:7]
+                assert (clevel, shuffle, codec) == (opts, 1, 1), name
+            else:
+                assert ds.compression == compression, name
+                if opts is not None:
+                    assert ds.compression_opts == opts, name
             assert ds.fletcher32, name
             assert "units" in ds.attrs, name
         for name in expected - {"events", "raw/volts"}:
@@ -775,3 +779,34 @@ def test_create_in_read_only_folder(tmp_path):
         assert isinstance(excinfo.value, PermissionError)
         assert f"{folder}/run.h5: cannot write results: folder {folder} is not writable" in one_line_results_error(excinfo)
         assert list(folder.iterdir()) == []
+
+
+@pytest.mark.parametrize("compression, opts, message", [
+    ("blosc-lz4", 12, "blosc-lz4 compression_opts must be an int 0..9, got 12"),
+    ("gzip", "fast", "gzip compression_opts must be an int 0..9, got 'fast'"),
+    ("zip", None, "compression 'zip' is not supported; use one of blosc-lz4, gzip, lzf"),
+])
+def test_bad_compression_is_refused_before_anything_is_written(tmp_path, compression, opts, message):
+    path = tmp_path / "run.h5"
+    with pytest.raises(ValueError) as exc:
+        new_run(path, compression=compression, compression_opts=opts)
+    assert str(exc.value) == message
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_workers_part_images_equal_the_writers_own(tmp_path):
+    """A part built in a worker (build_part) is stored exactly like write_trial's."""
+    from cpsrecipe.runtime.store import build_part
+
+    rec = sw.make_record("0003", N_SAMPLES)
+    with new_run(tmp_path / "a.h5", compression="blosc-lz4", compression_opts=5) as a:
+        a.write_trial(rec)
+    with new_run(tmp_path / "b.h5", compression="blosc-lz4", compression_opts=5) as b:
+        b.write_part(build_part(rec, "b.h5", b.compression))
+    with open_results(tmp_path / "a.h5") as fa, open_results(tmp_path / "b.h5") as fb:
+        assert_matches_record(read_trial(fb, "0003"), rec)
+        ta, tb = read_trial(fa, "0003"), read_trial(fb, "0003")
+        assert sorted(ta["datasets"]) == sorted(tb["datasets"])
+        for name in ta["datasets"]:
+            np.testing.assert_array_equal(ta["datasets"][name], tb["datasets"][name])
+        assert ta["dataset_attrs"] == tb["dataset_attrs"] and ta["events"] == tb["events"]

@@ -132,7 +132,7 @@ def sensor_volts(lab_prev, lab_now, theta, calib_inv, bias, noise_sub, range_vol
     """Volts of the ``n_sub`` sensor samples of one step: the load interpolated over
     the step, rotated into the sensor frame, inverse-calibrated, biased, plus the
     white noise ``noise_sub`` (n_sub, 6) volts, clipped and rounded to the DAQ's
-    nearest code.  ``f`` is a 6-element scratch array (no allocation per step).
+    nearest code.  ``f`` (6) is unused, kept for the callers' signature.
 
     Rotation and calibration are linear, so they are applied to the step's two
     end loads and the samples interpolate the volts (2 instead of n_sub 6x6
@@ -151,10 +151,10 @@ def sensor_volts(lab_prev, lab_now, theta, calib_inv, bias, noise_sub, range_vol
         a = calib_inv[r]
         v0 = a[0] * p0 + a[1] * p1 + a[2] * p2 + a[3] * p3 + a[4] * p4 + a[5] * p5
         v1 = a[0] * q0 + a[1] * q1 + a[2] * q2 + a[3] * q3 + a[4] * q4 + a[5] * q5
-        f[r] = v1 - v0
+        per_sample = (v1 - v0) / n   # a local, not f[r]: the stores below cannot alias it
         v0 += bias[r]
         for j in range(n):
-            v = v0 + ((j + 1.0) / n) * f[r] + noise_sub[j, r]
+            v = v0 + (j + 1.0) * per_sample + noise_sub[j, r]
             v = min(max(v, -range_volts), top)
             out_sub[j, r] = np.rint(v * per_code) * lsb
 
