@@ -423,6 +423,23 @@ def _active_axes(ctx: Context):
 
 
 # --- active trajectories -------------------------------------------------------------------
+def active_finite(ctx: Context) -> Iterator[Violation]:
+    """Every sample of an active trajectory is a number: a NaN (``sqrt`` of a negative,
+    ``0/0``) would pass every ``>`` comparison below and reach the drives."""
+    for name, axis, idx, pk in _active_axes(ctx):
+        bad = ~(np.isfinite(pk.x_min) & np.isfinite(pk.x_max) & np.isfinite(pk.v) & np.isfinite(pk.a))
+        for i in idx[bad].tolist():
+            t, x, v, a = ctx.samples(i, name)
+            first = _first(~(np.isfinite(x) & np.isfinite(v) & np.isfinite(a)))
+            if first is not None:
+                what = "position" if not np.isfinite(x[first]) else \
+                    "velocity" if not np.isfinite(v[first]) else "acceleration"
+                value = {"position": x, "velocity": v, "acceleration": a}[what][first]
+                yield Violation(f"axes.{name}.active",
+                                f"{name} {what} is {value} (not a number the drives can follow)",
+                                t[first], i)
+
+
 def active_travel(ctx: Context) -> Iterator[Violation]:
     for name, axis, idx, pk in _active_axes(ctx):
         if axis.travel is None:
@@ -702,7 +719,7 @@ def _orbit_problems(axes: dict[str, AxisPlan], i: int) -> Iterator[Violation]:
 
 
 RULES: tuple[Rule, ...] = (
-    active_travel, active_speed, active_acceleration, active_start_stop, command_frequency,
+    active_finite, active_travel, active_speed, active_acceleration, active_start_stop, command_frequency,
     locked_positions, piv_positions,
     passive_mass_lower_bound, passive_stability, passive_limits, passive_load_channel,
     flow_speed, switch_schedule, orbit_pair,
@@ -799,7 +816,8 @@ def _round6(values: np.ndarray) -> list[float]:
     values = np.asarray(values, dtype=float)
     scaled = values * 1e6
     out = np.rint(scaled) / 1e6
-    doubtful = ~(np.abs(np.abs(scaled - np.floor(scaled)) - 0.5) > 1e-6) | ~(np.abs(values) < 1e9)
+    with np.errstate(invalid="ignore"):  # inf - inf: doubtful, and Python's round says so
+        doubtful = ~(np.abs(np.abs(scaled - np.floor(scaled)) - 0.5) > 1e-6) | ~(np.abs(values) < 1e9)
     result = out.tolist()
     for i in np.flatnonzero(doubtful).tolist():
         result[i] = round(float(values[i]), 6)

@@ -12,7 +12,8 @@ from typing import Literal, Optional
 import numpy as np
 from pydantic import Field, field_validator, model_validator
 
-from .fields import non_negative_fields, positive_fields, PositiveInt, Quantity, Strict
+from .fields import (must_be_positive, non_negative_fields, positive_fields, PositiveInt, Quantity,
+                     Strict)
 from .units import (ACCELERATION, ANGLE, ANGULAR_ACCELERATION, ANGULAR_RATE, FREQUENCY,
                     INERTIA, LENGTH, MASS, RATIO, SPEED, TIME, VOLTAGE)
 
@@ -84,6 +85,11 @@ class _AxisCommon(Strict):
 
     _positive = positive_fields("max_speed", "max_acceleration", "physical_mass", check_fields=False)
 
+    @field_validator("following_error", check_fields=False)
+    @classmethod
+    def _positive_following_error(cls, v):
+        return v if v is None else must_be_positive(v)
+
     @field_validator("travel", check_fields=False)
     @classmethod
     def _ordered_travel(cls, v):
@@ -110,6 +116,13 @@ class _AxisCommon(Strict):
         return np.clip(x, *self.travel)
 
 
+FOLLOWING_ERROR_DOC = (
+    "largest |measured - command| the controller accepts on an axis with a measured "
+    "position (theta's encoder on the rig; every axis in the simulator), the command "
+    "taken the rig's lag earlier (x - v lag + a lag^2/2), so normal motion leaves only the "
+    "servo's residual; beyond it the trial faults with a safe stop (none: not checked)")
+
+
 class LinearAxis(_AxisCommon):
     kind: Literal["linear"] = "linear"
     travel: tuple[Quantity(LENGTH), Quantity(LENGTH)]
@@ -119,6 +132,7 @@ class LinearAxis(_AxisCommon):
     physical_mass: Quantity(MASS) = Field(description="moving mass below the F/T sensor: "
                                           "the lower bound of a passive axis's mass")
     command: "LinearCommandMap"
+    following_error: Optional[Quantity(LENGTH)] = Field(None, description=FOLLOWING_ERROR_DOC)
 
 
 class RotaryAxis(_AxisCommon):
@@ -130,6 +144,7 @@ class RotaryAxis(_AxisCommon):
     physical_mass: Quantity(INERTIA) = Field(description="rotating inertia below the F/T "
                                              "sensor: the lower bound of a passive inertia")
     command: "RotaryCommandMap"
+    following_error: Optional[Quantity(ANGLE)] = Field(None, description=FOLLOWING_ERROR_DOC)
 
 
 class LinearCommandMap(CommandMap):

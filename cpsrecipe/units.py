@@ -127,12 +127,30 @@ def parse_quantity(text: str) -> tuple[float, str]:
     _check_tokens(unit_text)
     ureg = registry()
     try:
-        q = ureg.Quantity(float(number), ureg.parse_units(unit_text))
-        base = q.to_base_units()
+        unit = ureg.parse_units(unit_text)
+        base = ureg.Quantity(float(number), unit).to_base_units()
+        angle = _angle_power(unit)
     except Exception as exc:  # pint's errors are many; all mean "bad unit"
         raise UnitError(f"cannot read unit {unit_text!r}: {exc}") from None
-    dims = str(base.dimensionality)
+    dims = base.dimensionality
+    if angle:
+        dims = dims * type(dims)({"[angle]": angle})
+    dims = str(dims)
     return float(base.magnitude), ("" if dims == "dimensionless" else dims)
+
+
+def _angle_power(unit) -> int:
+    """The power of angle in a pint unit: 1 for ``deg``, -1 for ``N m/rad``, 2 for
+    ``deg deg``.  pint takes angles as dimensionless, so without this an angle field
+    would take ``5 deg deg`` (0.0015) and a frequency ``5 rad/s`` (as 5 Hz)."""
+    ureg = registry()
+    power = 0
+    for name, exponent in unit._units.items():
+        if ureg.get_root_units(name)[1] == ureg.radian._units:
+            power += exponent
+    if power != int(power):
+        raise ValueError(f"angle to the power {power}")
+    return int(power)
 
 
 def to_si(value, dim: Dim | None = None) -> float:

@@ -40,7 +40,7 @@ class Controller:
         """One step (the daq path; the sim runs the same kernel inside its loop)."""
         return K.controller_step(k, volts_sub, self.bias, self.calib, theta_meas, plan.traj,
                                  plan.mode, plan.weight, plan.passive, plan.extra, plan.sos,
-                                 self.zi, plan.travel, plan.cmap, plan.dt, self.range_volts,
+                                 self.zi, plan.limits, plan.cmap, plan.dt, self.range_volts,
                                  self.state, load_out, hz_out)
 
     @property

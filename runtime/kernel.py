@@ -17,6 +17,22 @@ velocity and acceleration of a blend are the blended position's derivatives,
 w' and w'' terms included).  Commands are
 clamped to the travel; a passive axis reaching its limits is a fault.
 
+Measured positions (theta's encoder on the rig, every axis in the sim) are
+checked each step against the command, where the backend supplies one
+(``state[:, S_MEAS]`` with ``state[:, S_MSET] = 1``; see :func:`measured_check`):
+
+- *following error*: the servo lags its command by the rig's end-to-end lag,
+  so the measured position at step k is compared with where the command was
+  ``lag`` earlier, x - v lag + a lag^2 / 2 from this step's command and its
+  derivatives (exact to O(lag^3); no history buffer).  During normal motion
+  what is left is the servo's own dynamics, a small fraction of speed * lag,
+  so the rig file's limit can be tight enough to catch a stalled axis even in
+  a small, slow motion -- a plain |command - measured| bound would have to
+  exceed max_speed * lag (44 mm, 4 deg) and would miss most stalls;
+- *measured jump*: the measured position moving more in one step than the
+  axis can (max_speed * dt * JUMP_MARGIN + two encoder counts): an encoder
+  glitch, a lost reference, a broken cable.
+
 Everything is numba-compiled and allocation-free; the daq backend calls
 :func:`controller_step` once per step, the sim calls it from its own compiled
 loop.
@@ -33,9 +49,19 @@ N_PASSIVE = 9
 # extra-term columns: gain, source axis, source kind (0 pos, 1 vel, 2 acc), factor (0 one, 1 cos, 2 sin)
 E_GAIN, E_AXIS, E_KIND, E_FACTOR = range(4)
 MAX_EXTRA = 4
-# controller state columns (per axis)
-S_X, S_V, S_A, S_PX, S_PV, S_PA, S_MODE, S_HOLD, S_F = range(9)
-N_STATE = 9
+# controller state columns (per axis); S_MEAS/S_MSET are written by the backend before
+# each step (the measured position, 1 if there is one), S_MPREV/S_MPSET (the previous
+# step's, 1 once there is one) and S_ERR (the error of a measured-position fault) by the
+# kernel.  Controller.hold zeroes them all: nothing is checked until a backend measures.
+(S_X, S_V, S_A, S_PX, S_PV, S_PA, S_MODE, S_HOLD, S_F,
+ S_MEAS, S_MSET, S_MPREV, S_MPSET, S_ERR) = range(14)
+N_STATE = 14
+# axis-limit columns of the plan's ``limits`` array (plan.rig_arrays): the clamp
+# [T_LO, T_HI], the following-error limit, the lag it is measured over and the largest
+# plausible change of the measured position in one step (inf: not checked).  A plan
+# with only the two clamp columns checks nothing.
+T_LO, T_HI, T_FOLLOW, T_LAG, T_JUMP = range(5)
+N_LIMITS = 5
 THETA = 3
 MODE_LOCKED, MODE_ACTIVE, MODE_PASSIVE = 0, 1, 2
 # blend-weight columns: w, dw/dt, d2w/dt2
@@ -47,6 +73,9 @@ PASSIVE_LIMIT = 10      # + axis index
 SENSOR_SATURATED = 20   # + channel index
 NONFINITE_LOAD = 30
 INTERRUPTED = 40        # Ctrl-C / e-stop between steps (set by the backend, not the kernel)
+# (50-59: the daq backend's faults, runtime/daq/status.py)
+FOLLOWING_ERROR = 60    # + axis index: |measured - command lag earlier| > limit
+MEASURED_JUMP = 70      # + axis index: the measured position jumped (encoder glitch)
 SATURATION_FRACTION = 0.999
 
 
@@ -129,7 +158,7 @@ def driving_load(load6, channel, frame, theta):
 
 @njit(cache=True, inline="always")
 def controller_step(k, volts_sub, bias, calib, theta_meas, traj, mode, weight, passive, extra,
-                    sos, zi, travel, cmap, dt, range_volts, state, load_out, hz_out):
+                    sos, zi, limits, cmap, dt, range_volts, state, load_out, hz_out):
     """One control step k; fills ``load_out`` (6) and ``hz_out`` (4), updates ``state``.
 
     ``traj`` (n, 4, 3): active position/velocity/acceleration per step and axis;
@@ -137,17 +166,20 @@ def controller_step(k, volts_sub, bias, calib, theta_meas, traj, mode, weight, p
     weights w with their time derivatives (the blended velocity and acceleration
     are the derivatives of the blended position);
     ``passive`` (4, N_PASSIVE), ``extra`` (4, MAX_EXTRA, 4), ``sos``/``zi``: passive
-    models; ``travel`` (4, 2) clamp limits (+-inf for continuous); ``cmap`` (4, 4)
-    command map p0, p1, f0, f1.  Returns a status code (0 = OK).
+    models; ``limits`` (4, N_LIMITS) axis limits (columns T_*: the clamp, +-inf for
+    continuous, and the measured-position limits of :func:`measured_check`; a (4, 2)
+    array clamps only); ``cmap`` (4, 4) command map p0, p1, f0, f1.  Returns a status
+    code (0 = OK).
     """
     # sensor faults first: saturated or non-finite volts stop the step
     n = volts_sub.shape[0]
+    limit = SATURATION_FRACTION * range_volts
     for i in range(n):
         for c in range(6):
             v = volts_sub[i, c]
-            if not np.isfinite(v):
-                return NONFINITE_LOAD
-            if abs(v) >= SATURATION_FRACTION * range_volts:
+            if not abs(v) < limit:  # one test on the good path: false for NaN and inf too
+                if not np.isfinite(v):
+                    return NONFINITE_LOAD
                 return SENSOR_SATURATED + c
     volts_to_load(volts_sub, bias, calib, load_out)
     for c in range(6):
@@ -198,11 +230,41 @@ def controller_step(k, volts_sub, bias, calib, theta_meas, traj, mode, weight, p
                 state[ax, S_A] = 0.0
             state[ax, S_MODE] = m_now
     for ax in range(4):
-        x = min(max(state[ax, S_X], travel[ax, 0]), travel[ax, 1])
+        x = min(max(state[ax, S_X], limits[ax, 0]), limits[ax, 1])
         state[ax, S_X] = x
         f = linear_map(x, cmap[ax, 0], cmap[ax, 1], cmap[ax, 2], cmap[ax, 3])
         hz_out[ax] = min(max(f, cmap[ax, 2]), cmap[ax, 3])
+    if limits.shape[1] > T_JUMP:
+        for ax in range(4):
+            if state[ax, S_MSET] != 0.0:
+                code = measured_check(ax, state, limits)
+                if code != OK:
+                    status = code
     return status
+
+
+@njit(cache=True, inline="always")
+def measured_check(ax, state, limits):
+    """Check this step's measured position of axis ``ax`` against its command (after
+    the command is computed): MEASURED_JUMP + ax if it moved more than ``T_JUMP`` since
+    the previous step, FOLLOWING_ERROR + ax if it is further than ``T_FOLLOW`` from where
+    the command was ``T_LAG`` ago (x - v lag + a lag^2 / 2); the error goes to S_ERR.
+    A NaN measurement compares false: not checked."""
+    m = state[ax, S_MEAS]
+    code = OK
+    lag = limits[ax, T_LAG]
+    err = m - (state[ax, S_X] - lag * (state[ax, S_V] - 0.5 * lag * state[ax, S_A]))
+    if abs(err) > limits[ax, T_FOLLOW]:
+        code = FOLLOWING_ERROR + ax
+        state[ax, S_ERR] = err
+    if state[ax, S_MPSET] != 0.0:
+        jump = m - state[ax, S_MPREV]
+        if abs(jump) > limits[ax, T_JUMP]:
+            code = MEASURED_JUMP + ax
+            state[ax, S_ERR] = jump
+    state[ax, S_MPREV] = m
+    state[ax, S_MPSET] = 1.0
+    return code
 
 
 @njit(cache=True, inline="always")

@@ -35,7 +35,7 @@ class StepPlan:
     passive: np.ndarray   # (4, N_PASSIVE)
     extra: np.ndarray     # (4, MAX_EXTRA, 4)
     sos: np.ndarray       # (4, MAX_SECTIONS, 6)
-    travel: np.ndarray    # (4, 2)
+    limits: np.ndarray    # (4, K.N_LIMITS) axis limits: clamp, following error, lag, jump
     cmap: np.ndarray      # (4, 4)
     start: np.ndarray     # (4,) start positions
     limit_policy: tuple[str, ...] = ("abort-trial",) * 4
@@ -52,15 +52,28 @@ def no_blend(n: int) -> np.ndarray:
     return weight
 
 
+JUMP_MARGIN = 4.0   # a measured position may move at most 4 x max_speed * dt in one step
+
+
 def rig_arrays(rig: Rig) -> tuple[np.ndarray, np.ndarray]:
-    """(travel (4, 2), command map (4, 4)) of the rig's axes."""
-    travel = np.empty((4, 2))
+    """(axis limits (4, K.N_LIMITS), command map (4, 4)) of the rig's axes.
+
+    The limits are one array so that every backend's loop gets them with the clamp
+    (columns ``K.T_*``): the travel, the rig file's ``following_error`` (inf when the
+    axis has none) with the rig's ``lag``, and the largest plausible step of the
+    measured position, ``JUMP_MARGIN * max_speed * dt`` plus two encoder counts (the
+    quantisation of a reading on either side of a count edge)."""
+    limits = np.empty((4, K.N_LIMITS))
     cmap = np.empty((4, 4))
     for i, name in enumerate(AXES):
         ax = rig.axes[name]
-        travel[i] = ax.travel if ax.travel is not None else (-np.inf, np.inf)
+        limits[i, K.T_LO:K.T_HI + 1] = ax.travel if ax.travel is not None else (-np.inf, np.inf)
+        limits[i, K.T_FOLLOW] = ax.following_error if ax.following_error is not None else np.inf
+        limits[i, K.T_LAG] = rig.lag
+        count = 2 * math.pi / ax.encoder.counts_per_rev if ax.encoder is not None else 0.0
+        limits[i, K.T_JUMP] = JUMP_MARGIN * ax.max_speed * rig.dt + 2 * count
         cmap[i] = (*ax.command.position, *ax.command.frequency)
-    return travel, cmap
+    return limits, cmap
 
 
 def butterworth_sos(cutoff: float, order: int, rate: float) -> np.ndarray:
@@ -129,13 +142,13 @@ def trial_plan(trial: Trial, rig: Rig) -> StepPlan:
             mode[:, i] = MODE_CODES[plan.start_mode]
         passive[i] = _passive_row(plan, rig, sos[i], extra[i])
         start[i] = plan.start_position
-    travel, cmap = rig_arrays(rig)
+    limits, cmap = rig_arrays(rig)
     policy = tuple(trial.axes[a].passive.on_limit if trial.axes[a].passive else "abort-trial"
                    for a in AXES)
     triggers = ()
     if trial.piv is not None:
         triggers = (min(int(round(trial.piv.trigger_time * rate)), n - 1),)
-    return StepPlan(n, 1.0 / rate, traj, mode, weight, passive, extra, sos, travel, cmap,
+    return StepPlan(n, 1.0 / rate, traj, mode, weight, passive, extra, sos, limits, cmap,
                     start, policy, triggers)
 
 
@@ -168,9 +181,9 @@ def move_plan(rig: Rig, start: np.ndarray, target: np.ndarray) -> StepPlan:
     passive = np.zeros((4, K.N_PASSIVE))
     passive[:, K.P_MASS] = 1.0
     passive[:, K.P_LO], passive[:, K.P_HI] = -np.inf, np.inf
-    travel, cmap = rig_arrays(rig)
+    limits, cmap = rig_arrays(rig)
     return StepPlan(n, 1.0 / rate, traj, mode, no_blend(n), passive,
-                    np.zeros((4, K.MAX_EXTRA, 4)), np.zeros((4, MAX_SECTIONS, 6)), travel, cmap,
+                    np.zeros((4, K.MAX_EXTRA, 4)), np.zeros((4, MAX_SECTIONS, 6)), limits, cmap,
                     start.copy())
 
 
@@ -181,4 +194,4 @@ def hold_plan(rig: Rig, positions: np.ndarray, seconds: float) -> StepPlan:
     traj = np.zeros((n, 4, 3))
     traj[:, :, 0] = positions
     return StepPlan(n, plan.dt, traj, np.zeros((n, 4), dtype=np.int8), no_blend(n),
-                    plan.passive, plan.extra, plan.sos, plan.travel, plan.cmap, positions.copy())
+                    plan.passive, plan.extra, plan.sos, plan.limits, plan.cmap, positions.copy())

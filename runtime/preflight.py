@@ -59,43 +59,46 @@ def preflight(trials: TrialList, *, recipe_path: Optional[Path] = None, rig=None
         rig, rig_dir = loaded.rig, loaded.rig_path.parent
     backend = make_backend("sim", rig, Path(rig_dir), seed=seed, device="sim", noise=False)
     report = PreflightReport()
-    outcomes: list[TrialOutcome] = []
-    supervise(Run(rig, backend, list(trials.trials), outcomes.append))
     where = f"{recipe_path}: " if recipe_path else ""
-    for out in outcomes:
-        trial, seg = out.trial, out.segment
-        report.simulated_seconds += seg.steps / rig.control_rate
-        who = f"trial {trial.id}" + (f" ({trial.label})" if trial.label else "")
-        if out.status != "complete":
-            report.violations.append(f"{where}preflight: {who}: {out.exit_reason}")
-        for i, name in enumerate(AXES):
-            plan = trial.axes[name]
-            if plan.passive is None or seg.steps == 0:
-                continue
-            passive = seg.data["mode"][:, i] == 2
-            if not passive.any():
-                continue
-            x = seg.data["command"][passive, i]
-            v = seg.data["velocity"][passive, i]
-            a = seg.data["acceleration"][passive, i]
-            axis = rig.axes[name]
-            lo, hi = plan.passive.limits
-            peak = PassivePeak(trial.id, trial.label, name, float(x[np.argmax(np.abs(x))]),
-                               float(np.abs(v).max()), float(np.abs(a).max()), out.status,
-                               out.exit_reason)
-            report.peaks.append(peak)
-            for kind, value, limit in (("speed", peak.speed, axis.max_speed),
-                                       ("acceleration", peak.acceleration, axis.max_acceleration)):
-                if value > limit:
-                    report.violations.append(
-                        f"{where}preflight: {who}: passive {name} {kind} "
-                        f"{_fmt(value, axis.rotary, kind)} exceeds {_fmt(limit, axis.rotary, kind)}")
-            if out.status == "complete" and not lo <= x.min() <= x.max() <= hi:
-                report.violations.append(
-                    f"{where}preflight: {who}: passive {name} reaches "
-                    f"{_fmt(peak.position, axis.rotary, 'position')}, outside its limits "
-                    f"[{_fmt(lo, axis.rotary, 'position')}, {_fmt(hi, axis.rotary, 'position')}]")
+    # each trial is assessed as it ends and its samples dropped: memory stays one trial's
+    supervise(Run(rig, backend, list(trials.trials), lambda out: _assess(out, rig, where, report)))
     return report
+
+
+def _assess(out: TrialOutcome, rig, where: str, report: PreflightReport) -> None:
+    """Add one simulated trial's passive peaks, and the limits they break, to ``report``."""
+    trial, seg = out.trial, out.segment
+    report.simulated_seconds += seg.steps / rig.control_rate
+    who = f"trial {trial.id}" + (f" ({trial.label})" if trial.label else "")
+    if out.status != "complete":
+        report.violations.append(f"{where}preflight: {who}: {out.exit_reason}")
+    for i, name in enumerate(AXES):
+        plan = trial.axes[name]
+        if plan.passive is None or seg.steps == 0:
+            continue
+        passive = seg.data["mode"][:, i] == 2
+        if not passive.any():
+            continue
+        x = seg.data["command"][passive, i]
+        v = seg.data["velocity"][passive, i]
+        a = seg.data["acceleration"][passive, i]
+        axis = rig.axes[name]
+        lo, hi = plan.passive.limits
+        peak = PassivePeak(trial.id, trial.label, name, float(x[np.argmax(np.abs(x))]),
+                           float(np.abs(v).max()), float(np.abs(a).max()), out.status,
+                           out.exit_reason)
+        report.peaks.append(peak)
+        for kind, value, limit in (("speed", peak.speed, axis.max_speed),
+                                   ("acceleration", peak.acceleration, axis.max_acceleration)):
+            if value > limit:
+                report.violations.append(
+                    f"{where}preflight: {who}: passive {name} {kind} "
+                    f"{_fmt(value, axis.rotary, kind)} exceeds {_fmt(limit, axis.rotary, kind)}")
+        if out.status == "complete" and not lo <= x.min() <= x.max() <= hi:
+            report.violations.append(
+                f"{where}preflight: {who}: passive {name} reaches "
+                f"{_fmt(peak.position, axis.rotary, 'position')}, outside its limits "
+                f"[{_fmt(lo, axis.rotary, 'position')}, {_fmt(hi, axis.rotary, 'position')}]")
 
 
 def summary_lines(report: PreflightReport, rig) -> list[str]:

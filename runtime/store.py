@@ -1215,8 +1215,8 @@ class RunWriter:
         if self._finalized:
             return self.path
         self._check_open()
-        needed = self._check_space()
-        with _atomic_h5(self.path, in_memory=needed <= IN_MEMORY_BYTES, durable=self.durable) as out:
+        self._check_space()  # HDF5 writes it (never the whole run in memory): room checked first
+        with _atomic_h5(self.path, in_memory=False, durable=self.durable) as out:
             _write_root_attrs(out, self._root)
             dest = out.create_group("trials")
             for tid in self.trial_ids():

@@ -17,11 +17,11 @@ from typing import Callable, Iterator, Optional
 
 import numpy as np
 
-from ..rig import AXES, Rig
+from ..rig import AXES, LOAD_CHANNELS, Rig
 from ..trials import Trial
 from . import kernel as K
 from .backend import Backend, Segment
-from .plan import hold_plan, move_plan, trial_plan
+from .plan import JUMP_MARGIN, hold_plan, move_plan, rig_arrays, trial_plan
 
 CALIBRATE_SECONDS = 1.0
 HOLD_SECONDS = 0.2
@@ -112,7 +112,9 @@ def move_to_start(run: Run) -> State:
                               stop=run.stop_requested)
         if seg.status != K.OK:
             run.stopped = RunStopped(State.ESTOP if seg.status == K.INTERRUPTED else State.FAULT,
-                                     describe_status(seg.status, trial))
+                                     describe_status(seg.status, trial, rig=run.rig,
+                                                     state=run.backend.controller.state,
+                                                     segment=seg))
             return run.stopped.state
     return State.HOLD
 
@@ -147,7 +149,8 @@ def running(run: Run) -> State:
     status, reason = "complete", "completed"
     next_state = State.SAVE
     if seg.status != K.OK:
-        reason = describe_status(seg.status, trial)
+        reason = describe_status(seg.status, trial, rig=run.rig,
+                                 state=run.backend.controller.state, segment=seg)
         if seg.status == K.INTERRUPTED:
             status = "aborted"
             run.stopped = RunStopped(State.ESTOP, reason)
@@ -191,8 +194,18 @@ HANDLERS: dict[State, Callable[[Run], State]] = {
 }
 
 
-def describe_status(status: int, trial: Trial) -> str:
-    """The exit_reason text for a kernel/backend status code."""
+def _amount(rig: Optional[Rig], axis: str, value: float) -> str:
+    """A position (difference) of ``axis`` for a message: deg or mm."""
+    if rig is None or rig.axes[axis].rotary:
+        return f"{np.degrees(value):.3g} deg"
+    return f"{value * 1e3:.3g} mm"
+
+
+def describe_status(status: int, trial: Trial, *, rig: Optional[Rig] = None,
+                    state: Optional[np.ndarray] = None, segment: Optional[Segment] = None) -> str:
+    """The exit_reason text for a kernel/backend status code.  With the rig, the
+    controller state after the faulting step and the segment, a measured-position
+    fault names its error and limit and a non-finite reading its channel."""
     if status == K.INTERRUPTED:
         return "interrupted (Ctrl-C or e-stop)"
     if K.PASSIVE_LIMIT <= status < K.PASSIVE_LIMIT + 4:
@@ -203,10 +216,39 @@ def describe_status(status: int, trial: Trial) -> str:
     if K.SENSOR_SATURATED <= status < K.SENSOR_SATURATED + 6:
         return f"F/T sensor channel {('Fx', 'Fy', 'Fz', 'Mx', 'My', 'Mz')[status - K.SENSOR_SATURATED]} saturated (+-10 V)"
     if status == K.NONFINITE_LOAD:
-        return "non-finite F/T reading (NaN or inf)"
+        where = ""
+        volts = segment.data.get("volts") if segment is not None else None
+        if volts is not None and segment.steps and len(volts) >= segment.steps:
+            last = volts[-(len(volts) // segment.steps):]   # the faulting step's samples
+            bad = [c for c in range(6) if not np.all(np.isfinite(last[:, c]))]
+            where = (" on " + ", ".join(LOAD_CHANNELS[c] for c in bad)) if bad else ""
+        return f"non-finite F/T reading (NaN or inf){where} (trial {trial.id})"
+    for base in (K.FOLLOWING_ERROR, K.MEASURED_JUMP):
+        if base <= status < base + 4:
+            return _measured_fault(status - base, base, trial, rig, state)
     from .daq.status import describe as daq_describe  # DAQ errors, stalls, late steps, brake
 
     return daq_describe(status) or f"fault status {status}"
+
+
+def _measured_fault(i: int, base: int, trial: Trial, rig: Optional[Rig],
+                    state: Optional[np.ndarray]) -> str:
+    axis = AXES[i]
+    err = f" {_amount(rig, axis, abs(state[i, K.S_ERR]))}" if state is not None else ""
+    if base == K.FOLLOWING_ERROR:
+        limit = rig.axes[axis].following_error if rig is not None else None
+        lim = f" > limit {_amount(rig, axis, limit)}" if limit is not None else ""
+        lag = f" {rig.lag * 1e3:.3g} ms" if rig is not None else ""
+        return (f"{axis} following error{err}{lim} (trial {trial.id}): the measured position is "
+                f"not where the command was{lag} earlier -- a stalled or blocked axis, or a "
+                f"command the drive did not get")
+    lim = ""
+    if rig is not None:
+        ax = rig.axes[axis]
+        lim = (f" > limit {_amount(rig, axis, float(rig_arrays(rig)[0][i, K.T_JUMP]))} "
+               f"({JUMP_MARGIN:g} x max_speed x dt{' + 2 counts' if ax.encoder else ''})")
+    return (f"{axis} measured position jumped{err} in one step{lim} (trial {trial.id}): faster "
+            f"than the axis can move -- an encoder glitch, lost counts or a loose cable")
 
 
 @contextmanager

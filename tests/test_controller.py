@@ -62,10 +62,10 @@ def hand_plan(n: int, modes: dict[int, object], passive: dict[int, dict] | None 
         rows[ax, K.P_LOAD] = p["load"]
         rows[ax, K.P_FRAME] = p.get("frame", 0)
         rows[ax, K.P_LO], rows[ax, K.P_HI] = p.get("lo", -np.inf), p.get("hi", np.inf)
-    travel, cmap = rig_arrays(RIG)
+    limits, cmap = rig_arrays(RIG)
     return StepPlan(n, DT, np.zeros((n, 4, 3)) if traj is None else traj, mode,
                     no_blend(n) if weight is None else weight, rows,
-                    np.zeros((4, K.MAX_EXTRA, 4)), np.zeros((4, MAX_SECTIONS, 6)), travel, cmap,
+                    np.zeros((4, K.MAX_EXTRA, 4)), np.zeros((4, MAX_SECTIONS, 6)), limits, cmap,
                     np.zeros(4))
 
 

@@ -7,7 +7,12 @@ The emulated rig injects the faults (``faults`` backend option, see
 
 from __future__ import annotations
 
+import os
+import random
 import shutil
+import signal
+import threading
+import time
 from pathlib import Path
 
 import numpy as np
@@ -81,8 +86,9 @@ def project(tmp_path: Path) -> Path:
     return tmp_path
 
 
-def run(project: Path, text: str, name: str = "t", **options):
-    """Run a recipe on the emulated rig in-process; returns (report, backend, trials)."""
+def run(project: Path, text: str, name: str = "t", backend: str = "daq", setup=None, **options):
+    """Run a recipe on the emulated rig (or ``backend="sim"``) in-process; returns
+    (report, backend, trials).  ``setup(backend)`` runs once the backend is made."""
     path = project / f"{name}.yaml"
     path.write_text(text)
     src = R.run_source(path)
@@ -91,11 +97,14 @@ def run(project: Path, text: str, name: str = "t", **options):
 
     def capture(*args, **kw):
         made["backend"] = original(*args, **kw)
+        if setup is not None:
+            setup(made["backend"])
         return made["backend"]
 
     R.make_backend = capture
     try:
-        report = R.run_trials(src, backend="daq", device="emulated", output=project / f"{name}.h5",
+        report = R.run_trials(src, backend=backend, output=project / f"{name}.h5",
+                              device="emulated" if backend == "daq" else "sim",
                               backend_options={"control_dir": project, **options})
     finally:
         R.make_backend = original
@@ -245,3 +254,244 @@ def test_too_many_late_steps(project):
     assert rec["attrs"]["timing_max_consecutive_late"] == 31
     assert rec["attrs"]["timing_missed_deadlines"] >= 20
     assert_safe(be)
+
+
+# --- measured position, commands, NaN, trigger port, e-stop latency ----------------------------
+
+PITCH_20 = PITCH.replace("amplitude: 5 deg", "amplitude: 20 deg")   # peak 126 deg/s
+LAG = 0.011            # the rig file's lag: what the following error is measured over
+
+
+def lagged_error(rec: dict, axis: str = "theta") -> np.ndarray:
+    """|measured - command LAG earlier| per recorded step, as the kernel computes it."""
+    d = rec["datasets"]
+    x, v, a, m = (d[f"axes/{axis}/{k}"].astype(float)
+                  for k in ("command", "velocity", "acceleration", "measured"))
+    return np.abs(m - (x - LAG * v + 0.5 * LAG * LAG * a))
+
+
+def assert_stopped_at_once(be, rec: dict, code: int) -> dict:
+    """The stop starts in the control loop the moment the fault is seen: the faulting
+    step's command is never written (its recorded frequency is the previous step's),
+    the deceleration's first command follows within one control period, and the brake
+    is on once the axes are at rest.  Returns the figures [ms] (printed with -s)."""
+    dt = be.rig.dt
+    st = be.stop_timing
+    assert st["code"] == code
+    d = rec["datasets"]
+    for axis in ("X", "Y", "Z", "theta"):
+        f = d[f"axes/{axis}/frequency"]
+        assert f[-1] == f[-2], f"{axis}: the faulting step's command went out"
+    log = list(be.emu.log)
+    after = [e for e in log if e[0] > st["detected"]]
+    writes = [e[0] for e in after if e[1] == "write"]
+    brakes = [e[0] for e in after if e[1] == "brake" and e[2]]
+    v = np.array([d[f"axes/{a}/velocity"][-2] for a in ("X", "Y", "Z", "theta")], dtype=float)
+    amax = np.array([be.rig.axes[a].max_acceleration for a in ("X", "Y", "Z", "theta")])
+    t_decel = float(np.max(np.abs(v) / amax))
+    figures = {"stopped": (st["stopped"] - st["detected"]) * 1e3, "decel": t_decel * 1e3}
+    if writes:                                   # the deceleration: one command per period
+        figures["first_stop_command"] = (writes[0] - st["detected"]) * 1e3
+        assert writes[0] - st["detected"] < dt + 0.5e-3, figures
+    assert brakes and brakes[0] <= st["stopped"], "the brake engages by the end of the stop"
+    figures["brake"] = (brakes[0] - st["detected"]) * 1e3
+    assert st["stopped"] - st["detected"] <= (np.ceil(t_decel / dt) + 2) * dt + 2e-3, figures
+    print(f"\n{rec['exit_reason']}\n  stop [ms after detection]: " +
+          " ".join(f"{k}={val:.2f}" for k, val in figures.items()))
+    return figures
+
+
+def test_following_error_stalled_servo(project):
+    rep, be, trials = run(project, PITCH_20, faults={"servo_stall": {"at": 0.5, "axis": "theta"}})
+    rec = first_trial(rep.path)
+    assert rec["status"] == "faulted"
+    reason = rec["exit_reason"]
+    assert reason.startswith("theta following error ") and "> limit 4 deg" in reason, reason
+    assert f"(trial {trials[0].id})" in reason and "11 ms earlier" in reason
+    assert "from its command" in rec["attrs"]["timing_exit_detail"]
+    assert_kept(rec, 480, 700)                      # 0.5 s, then the error grows past 4 deg
+    m = rec["datasets"]["axes/theta/measured"]
+    assert np.ptp(m[-20:]) < np.radians(0.05), "theta stopped following"
+    err = lagged_error(rec)
+    limit = np.radians(4.0)
+    assert err[-1] > limit * 0.999 and np.all(err[:-1] <= limit * 1.001)
+    assert np.all(err[:400] < np.radians(2.0)), "normal motion is well inside the limit"
+    assert_stopped_at_once(be, rec, K.FOLLOWING_ERROR + 3)
+    assert_safe(be)
+    assert rep.stopped is not None and rep.stopped.reason == reason
+
+
+def test_following_error_on_the_simulator(project):
+    """The same kernel check in the sim's compiled loop: a servo that does not move."""
+    def stall_theta(be):
+        be.pp.phi[3] = np.eye(2)
+        be.pp.gamma[3] = 0.0
+
+    rep, be, trials = run(project, PITCH_20, backend="sim", setup=stall_theta)
+    rec = first_trial(rep.path)
+    assert rec["status"] == "faulted"
+    reason = rec["exit_reason"]
+    assert reason.startswith("theta following error 4") and "> limit 4 deg" in reason, reason
+    d = rec["datasets"]
+    n = len(d["time"])
+    assert 200 < n < 600 and np.all(d["axes/theta/measured"] == 0.0)
+    err = lagged_error(rec)
+    assert err[-1] > np.radians(4.0) * 0.999 and np.all(err[:-1] <= np.radians(4.0) * 1.001)
+    # and without the stall the same trial runs clean
+    rep2, _, _ = run(project, PITCH_20, name="clean", backend="sim")
+    assert first_trial(rep2.path)["status"] == "complete"
+
+
+def test_counter_write_fails(project):
+    rep, be, trials = run(project, PITCH, faults={"counter_drop": {"at": 0.5, "mode": "raise"}})
+    rec = first_trial(rep.path)
+    assert_fault(rec, trials[0], S.COUNTER_FAULT, "the theta pulse-frequency write on ctr2 failed")
+    assert f"trial {trials[0].id}" in rec["exit_reason"] and "-200010" in rec["exit_reason"]
+    assert rec["exit_reason"].startswith("axis command fault: the theta pulse-frequency write")
+    assert_kept(rec, 450, 650)
+    assert_stopped_at_once(be, rec, S.COUNTER_FAULT)
+    assert_safe(be)
+
+
+def test_counter_write_not_applied(project):
+    """The counter reports (reads back) the frequency it still makes, not the one asked for."""
+    rep, be, trials = run(project, PITCH_20, faults={"counter_drop": {"at": 0.5, "mode": "stale"}})
+    rec = first_trial(rep.path)
+    assert_fault(rec, trials[0], S.COUNTER_FAULT, "not applied: asked")
+    assert_kept(rec, 450, 650)
+    f = rec["datasets"]["axes/theta/frequency"]
+    assert np.ptp(f[-3:]) == 0.0                     # what the counter really makes is recorded
+    assert_stopped_at_once(be, rec, S.COUNTER_FAULT)
+    assert_safe(be)
+
+
+def test_counter_write_silently_dropped_is_a_following_error(project):
+    """A write that reports success but never reaches the drive: theta's encoder sees it."""
+    rep, be, trials = run(project, PITCH_20, faults={"counter_drop": {"at": 0.5, "mode": "silent"}})
+    rec = first_trial(rep.path)
+    assert rec["status"] == "faulted"
+    reason = rec["exit_reason"]
+    assert reason.startswith("theta following error") and "> limit 4 deg" in reason, reason
+    assert "a command the drive did not get" in reason
+    assert_kept(rec, 480, 700)
+    assert_stopped_at_once(be, rec, K.FOLLOWING_ERROR + 3)
+    assert_safe(be)
+
+
+def test_nan_load(project):
+    rep, be, trials = run(project, PITCH, faults={"nan_volts": {"at": 0.5, "channel": 2}})
+    rec = first_trial(rep.path)
+    assert rec["status"] == "faulted"
+    assert rec["exit_reason"] == f"non-finite F/T reading (NaN or inf) on Fz (trial {trials[0].id})"
+    assert rec["attrs"]["timing_exit_detail"].startswith("F/T Fz (ai2) not finite at step ")
+    assert_kept(rec, 450, 650)
+    volts = rec["datasets"]["raw/volts"]
+    assert np.all(np.isnan(volts[-4:, 2])) and np.all(np.isfinite(volts[:-4]))
+    assert np.all(np.isfinite(rec["datasets"]["load"]))      # no NaN reached the controller
+    assert_stopped_at_once(be, rec, K.NONFINITE_LOAD)
+    assert_safe(be)
+
+
+def test_encoder_jump(project):
+    rep, be, trials = run(project, PITCH, faults={"encoder_jump": {"at": 0.5, "counts": 1000}})
+    rec = first_trial(rep.path)
+    assert rec["status"] == "faulted"
+    reason = rec["exit_reason"]
+    assert reason.startswith("theta measured position jumped 18 deg in one step > limit 1.48 deg "
+                             "(4 x max_speed x dt + 2 counts)"), reason
+    assert f"(trial {trials[0].id})" in reason
+    assert_kept(rec, 450, 650)
+    m = rec["datasets"]["axes/theta/measured"]
+    assert np.degrees(m[-1] - m[-2]) == pytest.approx(18.0, abs=0.1)
+    assert np.max(np.abs(np.diff(m[:-1]))) < np.radians(0.5)
+    assert_stopped_at_once(be, rec, K.MEASURED_JUMP + 3)
+    assert_safe(be)
+
+
+def test_trigger_port_vanishes_mid_trial(project):
+    with TeensyEmulator() as teensy:
+        rep, be, trials = run(project, PIV.replace("PORT", teensy.port),
+                              faults={"hook": {"at": 0.15, "call": teensy.unplug}})
+        fires = list(teensy.fires)
+        gone_at = teensy.unplugged_at
+    rec = first_trial(rep.path)
+    assert_fault(rec, trials[0], S.TRIGGER_FAULT, "vanished")
+    assert teensy.port in rec["exit_reason"] and "before the trigger was due" in rec["exit_reason"]
+    assert_kept(rec, 140, 300)                 # RUNNING for 0.15 s, the port gone by then
+    assert not fires and rep.stopped is not None and len(rep.ran) == 1
+    assert be.stop_timing["detected"] - gone_at < 2 * be.rig.dt + 0.002   # seen at the next step
+    assert_stopped_at_once(be, rec, S.TRIGGER_FAULT)
+    assert_safe(be)
+
+
+# --- e-stop latency on the emulated rig ----------------------------------------------------------
+# The request lands anywhere in a control step; the loop looks at the stop level after each
+# step's read, so it sees the request within one period (dt = 1 ms), or within the e-stop
+# file's poll interval (every 50 steps) when only the latched file is there.  Then:
+# immediate (cps estop, Ctrl-C twice): no further command, the brake at once; safe (Ctrl-C
+# once): the axes decelerate at their rated acceleration, one command per period, then the
+# brake.  SLACK covers the signal's way to the main thread, the brake write and scheduling
+# on a loaded machine (measured: ~0.1 ms).
+SLACK = 1.5e-3
+POLL_STEPS = 50
+
+
+def stop_latency(project: Path, how: str, name: str) -> dict:
+    """One run of HEAVE_Z (Z moving, its brake released) stopped by ``how`` 0.6 s into the
+    trial; returns the latencies [s] from the request to the outputs held and the brake."""
+    from cpsrecipe import cli
+
+    ready, t = threading.Event(), {}
+
+    def request():
+        if not ready.wait(60):
+            return
+        time.sleep(random.uniform(0.0, 0.002))          # anywhere in a control period
+        t["request"] = time.perf_counter()
+        if how == "cps estop":                            # the latched file + SIGUSR1
+            cli.estop(folder=project, safe=False, clear=False)
+        elif how == "Ctrl-C":
+            os.kill(os.getpid(), signal.SIGINT)
+        else:                                             # the file alone (no signal)
+            (project / "ESTOP").write_text("immediate (test)\n")
+
+    helper = threading.Thread(target=request, daemon=True)
+    helper.start()
+    try:
+        rep, be, trials = run(project, HEAVE_Z, name=name,
+                              faults={"hook": {"at": 0.6, "call": ready.set}})
+    finally:
+        helper.join(timeout=5)
+        (project / "ESTOP").unlink(missing_ok=True)
+    rec = first_trial(rep.path)
+    assert rec["status"] == "aborted" and rec["exit_reason"] == "interrupted (Ctrl-C or e-stop)"
+    assert_kept(rec, 590, 680)                            # 0.6 s of the trial, all saved
+    t0 = t["request"]
+    log = [e for e in be.emu.log if e[0] >= t0]
+    writes = [e[0] for e in log if e[1] == "write"]
+    brake = next(e[0] for e in log if e[1] == "brake" and e[2])
+    v = abs(float(rec["datasets"]["axes/Z/velocity"][-1]))
+    assert_safe(be)
+    return {"held": (max(writes) if writes else t0) - t0, "brake": brake - t0,
+            "detected": be.stop_timing["detected"] - t0,
+            "decel": v / be.rig.axes["Z"].max_acceleration, "dt": be.rig.dt}
+
+
+@pytest.mark.parametrize("how, reps", [("cps estop", 5), ("Ctrl-C", 3), ("ESTOP file", 3)])
+def test_estop_latency(project, how, reps):
+    runs = [stop_latency(project, how, f"estop{i}") for i in range(reps)]
+    dt = runs[0]["dt"]
+    for r in runs:
+        period = POLL_STEPS * dt if how == "ESTOP file" else dt
+        assert r["detected"] <= period + SLACK, r          # seen at the next step (poll)
+        if how == "Ctrl-C":                                  # safe: decelerate, then brake
+            bound = r["detected"] + (np.ceil(r["decel"] / dt) + 2) * dt + SLACK
+        else:                                                # immediate: hold, brake now
+            bound = r["detected"] + SLACK
+            assert r["held"] <= r["detected"], r             # no command after the detection
+        assert r["brake"] <= bound, r
+    held = np.array([r["held"] for r in runs]) * 1e3
+    brake = np.array([r["brake"] for r in runs]) * 1e3
+    print(f"\ne-stop latency, {how} ({reps} runs): outputs held p50 {np.median(held):.2f} / "
+          f"max {held.max():.2f} ms, brake engaged p50 {np.median(brake):.2f} / "
+          f"max {brake.max():.2f} ms")

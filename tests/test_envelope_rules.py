@@ -95,6 +95,13 @@ def errors_of(data: dict) -> list[tuple[str, str]]:
 T0 = "trial 0000: "
 STEP = "; start and end at rest: ramp_cycles, ramped_sine or a cosine phase"
 CASES = {
+    "active_finite": (
+        recipe({"theta": {"active": {"trajectory": "expression",
+                                     "expression": "0.1 * sin(2 * pi * t / 4) ** 2"}}}),
+        [(recipe({"theta": {"active": {"trajectory": "expression",
+                                       "expression": "0.1 * sqrt(t - 1)"}}}), [
+            ("axes.theta.active", T0 + "theta position is nan (not a number the drives can "
+                                  "follow) at t=0.000 s")])]),
     "active_travel": (
         recipe({"Y": cosine("0.3 m", "0.5 Hz", offset="-0.07 m")}),
         [(recipe({"Y": cosine("0.3 m", "0.5 Hz", offset="-0.1 m")}), [

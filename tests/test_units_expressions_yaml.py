@@ -61,6 +61,13 @@ def test_exact_unit_names_only(text, message):
     assert str(info.value).startswith(message)
 
 
+def test_angles_keep_their_power():
+    assert to_si("180 deg/s", units.ANGULAR_RATE) == pytest.approx(math.pi)
+    assert to_si("0.5 rev", units.ANGLE) == pytest.approx(math.pi)
+    assert to_si("0.07 N m/rad", units.ROT_STIFFNESS) == pytest.approx(0.07)
+    assert to_si(0.25, units.ANGLE) == 0.25  # a bare number (from YAML or an expression) is SI
+
+
 def test_singular_long_names_are_units():
     assert to_si("1 meter", units.LENGTH) == 1.0
     assert to_si("2 second", units.TIME) == 2.0
@@ -68,8 +75,15 @@ def test_singular_long_names_are_units():
 
 @pytest.mark.parametrize("text,dim,message", [
     ("5 cm", units.ANGLE, "expected an angle (e.g. '5 deg'), got '5 cm' which is [length]"),
-    ("5 deg", units.LENGTH, "expected a length (e.g. '7.62 cm'), got '5 deg' which has no "
-                            "dimension"),
+    ("5 deg", units.LENGTH, "expected a length (e.g. '7.62 cm'), got '5 deg' which is [angle]"),
+    ("0.25", units.ANGLE, "expected an angle (e.g. '5 deg'), got '0.25' which has no dimension"),
+    # pint takes angles as dimensionless; cps counts their power
+    ("5 deg deg", units.ANGLE, "expected an angle (e.g. '5 deg'), got '5 deg deg' which is "
+                               "[angle] ** 2"),
+    ("5 rad/s", units.FREQUENCY, "expected a frequency (e.g. '0.5 Hz'), got '5 rad/s' which is "
+                                 "[angle] / [time]"),
+    ("0.07 N m", units.ROT_STIFFNESS, "expected a torsional stiffness (e.g. '0.07 N m/rad'), got "
+                                      "'0.07 N m' which is [mass] * [length] ** 2 / [time] ** 2"),
     ("2 s", units.FREQUENCY, "expected a frequency (e.g. '0.5 Hz'), got '2 s' which is [time]"),
     ("1 m/s", units.ACCELERATION, "expected an acceleration (e.g. '9.81 m/s^2'), got '1 m/s' "
                                   "which is [length] / [time]"),

@@ -19,6 +19,7 @@ axes:
     physical_mass: 0.8 kg      # assumed: payload below the F/T sensor
     command: {position: [-1.35 m, 1.35 m], frequency: [1 kHz, 6 kHz]}   # section 2.4
     servo: {bandwidth: 40 Hz, damping_ratio: 0.7}  # assumed (simulator): group delay 5.6 ms
+    following_error: 5 mm      # assumed: |measured - command lag earlier|; simulator only (no encoder)
   Y:                           # transverse; ServoBelt LoopTrack
     kind: linear
     travel: [-0.375 m, 0.375 m]  # 0.75 m stroke (Table 1)
@@ -29,6 +30,7 @@ axes:
     physical_mass: 0.8 kg      # assumed
     command: {position: [-0.375 m, 0.375 m], frequency: [1 kHz, 3 kHz]}  # section 2.4
     servo: {bandwidth: 40 Hz, damping_ratio: 0.7}  # assumed
+    following_error: 5 mm      # assumed
   Z:                           # vertical, +Z down; ServoBelt Standard, brake
     kind: linear
     travel: [-0.25 m, 0.25 m]  # ~0.5 m stroke (Table 1)
@@ -40,6 +42,7 @@ axes:
     command: {position: [-0.25 m, 0.25 m], frequency: [1 kHz, 2 kHz]}    # section 2.4
     brake: true                # Teknic NEMA 34 brake (section 2.1)
     servo: {bandwidth: 30 Hz, damping_ratio: 0.8}  # assumed
+    following_error: 5 mm      # assumed
   theta:                       # rotation about +Z; ClearPath MCPV 2341S + Neugart 10:1
     kind: rotary
     travel: null               # continuous (gearbox output, Table 1)
@@ -51,6 +54,8 @@ axes:
     physical_mass: 0.0002 kg m^2       # assumed: foil and shaft below the sensor
     command: {position: [-16 rev, 16 rev], frequency: [5 kHz, 10 kHz]}  # section 2.4; range assumed
     servo: {bandwidth: 40 Hz, damping_ratio: 0.7}  # assumed
+    following_error: 4 deg     # assumed: the encoder vs the command lag earlier; allows the
+                               # counter's command steps (2.6 deg at 7.5 kHz) + servo residual
 
 ft_sensor:                     # ATI Mini40 IP65, 4000 Hz, +-10 V (section 2.1)
   model: ATI Mini40 IP65

@@ -19,10 +19,15 @@ Safety: the wiring is checked before anything moves; Ctrl-C once = safe stop
 KeyboardInterrupt; ``cps estop`` from a second terminal (SIGUSR1 = immediate,
 SIGUSR2 = safe, or the latched ``ESTOP`` file in the results folder); a
 watchdog thread stops the outputs if the loop stalls (and a DAQmx hardware
-watchdog if the process dies); sensor saturation and non-finite loads are
-kernel faults; DAQ errors, timeouts, too many late steps, a brake fault or a
-trigger fault end the trial with a safe stop and every sample taken before
-it kept.  Fault codes and their text: :mod:`.status`.
+watchdog if the process dies); sensor saturation, non-finite loads, a
+following error or a jump of the theta encoder are kernel faults; DAQ errors,
+timeouts, too many late steps, a brake fault, a pulse-frequency write that
+fails or is not applied, or a trigger fault (including its port vanishing
+mid-trial) end the trial with a safe stop and every sample taken before it
+kept.  The stop starts in the loop itself, the moment the fault is seen: the
+faulting step's command is not written (the outputs hold the last one), the
+axes decelerate and the brake engages before the segment is even returned
+(``stop_timing`` keeps the times).  Fault codes and their text: :mod:`.status`.
 """
 
 from __future__ import annotations
@@ -50,7 +55,7 @@ from ..realtime import (RealtimeContext, StepTiming, Watchdog, format_summary, l
                         unlock_memory)
 from . import status as S
 from .hardware import (BrakeLogic, EncoderScale, HardwareError, RigFault, TriggerError,
-                       frequency_of)
+                       coerce_counter_hz, frequency_of)
 from .wiring import require_wiring
 
 Z, THETA = 2, 3
@@ -112,7 +117,7 @@ class DaqBackend:
         self.emu = self.io.extra.get("emulator")
         self.n_sub = int(round(rig.ft_sensor.rate / rig.control_rate))
         self.ai_rate = float(rig.ft_sensor.rate)
-        self.travel, self.cmap = rig_arrays(rig)
+        self.limits, self.cmap = rig_arrays(rig)
         self.max_acc = np.array([rig.axes[a].max_acceleration for a in AXES])
         self.home_pos = np.array([rig.axes[a].home for a in AXES])
         self.commands = self.home_pos.copy()      # what the drives are told (positions)
@@ -135,6 +140,7 @@ class DaqBackend:
         self.trigger = None
         self.trigger_error: Optional[str] = None
         self.outputs_started = False
+        self.stop_timing: dict[str, float] = {}    # perf_counter times of the last in-loop stop
         self._warm_up(calib)
         self.mlock = lock_memory() if self.realtime else "no"
         self.watchdog = Watchdog(stall_timeout, on_stall=self._on_stall, kick=self.io.kick)
@@ -316,11 +322,16 @@ class DaqBackend:
         Immediate (no deceleration) after a second Ctrl-C or an e-stop.  Software-paced
         and independent of the sensor and the acquisition (either may be the fault).
         Never raises."""
+        self._stop_motion()
+        self.controller.hold(self.commands)
+
+    def _stop_motion(self) -> None:
+        """The motion part of :meth:`safe_stop` (the loop calls it the moment it sees a
+        fault; the controller state is kept for the fault's description)."""
         try:
             if not self.halted and self.stop_level < IMMEDIATE and self.outputs_started \
                     and np.any(np.abs(self.velocity) > 0):
                 self._decelerate()
-            self.controller.hold(self.commands)
             self.velocity[:] = 0.0
         except Exception:  # noqa: BLE001 - the outputs must stop whatever went wrong
             self._on_stall()
@@ -330,13 +341,53 @@ class DaqBackend:
             except Exception:  # noqa: BLE001
                 self._on_stall()
 
+    def _stop_in_loop(self, code: int, t_detect: float) -> None:
+        """A segment ends on ``code``: stop now, not after the supervisor has read it."""
+        self.stop_timing = {"detected": t_detect, "code": float(code)}
+        if code == K.INTERRUPTED and self.stop_level >= IMMEDIATE:
+            self._halt()
+        else:
+            self._stop_motion()
+        self.stop_timing["stopped"] = time.perf_counter()
+
+    def _write_outputs(self, k: int, hz_req: np.ndarray, hz_row: np.ndarray,
+                       state: np.ndarray) -> int:
+        """Retune each axis's pulse train; a write that fails, or whose counter does not
+        make the frequency asked for (what the output reports back), is COUNTER_FAULT."""
+        outputs = self.io.commands
+        for i in range(4):
+            try:
+                f = outputs[i].write(hz_req[i])
+            except RigFault:
+                raise
+            except self.io.errors as exc:
+                hz_row[i:] = self.hz[i:]
+                return self._counter_fault(i, k, f"failed: {exc}")
+            hz_row[i] = f
+            want = coerce_counter_hz(hz_req[i])
+            if abs(f - want) > 1e-9 * want:
+                hz_row[i + 1:] = self.hz[i + 1:]
+                return self._counter_fault(i, k, f"not applied: asked {want:.6f} Hz, the "
+                                                 f"counter makes {f:.6f} Hz")
+            self.commands[i] = state[i, K.S_X]
+            self.velocity[i] = state[i, K.S_V]
+        return K.OK
+
+    def _counter_fault(self, i: int, k: int, what: str) -> int:
+        axis = AXES[i]
+        trial = f"trial {self.trial.id}, " if self.trial is not None else ""
+        S.record(S.COUNTER_FAULT, f"the {axis} pulse-frequency write on "
+                                  f"{self.rig.wiring.commands.get(axis, '?')} {what} "
+                                  f"({trial}step {k})")
+        return S.COUNTER_FAULT
+
     def _decelerate(self) -> None:
         dt = self.rig.dt
         x0, v0 = self.commands.copy(), self.velocity.copy()
         t_stop = np.abs(v0) / self.max_acc
         n = int(math.ceil(float(t_stop.max()) / dt)) + 1
         a = -np.copysign(self.max_acc, v0) * (v0 != 0)
-        lo, hi = self.travel[:, 0], self.travel[:, 1]
+        lo, hi = self.limits[:, 0], self.limits[:, 1]
         t0 = time.perf_counter()
         self.watchdog.arm()
         try:
@@ -391,8 +442,10 @@ class DaqBackend:
                                        else 1.0) / plan.dt)), 1)
         state = c.state
         encoders = list(io.encoders.items())
-        outputs = io.commands
         ft = io.ft
+        kernel_detail = ""
+        # a vanished trigger port (the reader thread sees it) is seen at the next step
+        trigger_fault = getattr(self.trigger, "fault", None) if triggers else None
         lateness_attr = hasattr(ft, "last_lateness")
         perf = time.perf_counter
 
@@ -441,10 +494,12 @@ class DaqBackend:
                         theta = self.commands[THETA]
                         m_row = meas[k if record else 0]
                         m_row[:] = np.nan
-                        for i, enc in encoders:
-                            m_row[i] = self.scales[i].angle(enc.read())
+                        for i, enc in encoders:   # measured: the kernel checks them
+                            x_meas = self.scales[i].angle(enc.read())
+                            m_row[i] = state[i, K.S_MEAS] = x_meas
+                            state[i, K.S_MSET] = 1.0
                             if i == THETA:
-                                theta = m_row[i]
+                                theta = x_meas
                         status = c.step(k, vs, theta, plan, load_row, hz_req)
                         r = k if record else 0
                         if status == K.OK and self.brake.violates(state[Z, K.S_X]):
@@ -452,12 +507,10 @@ class DaqBackend:
                                             f"at step {k} while the brake holds Z at "
                                             f"{self.brake.hold:+.6g} m")
                         if status == K.OK:
-                            for i in range(4):
-                                hz[r, i] = outputs[i].write(hz_req[i])
-                            self.commands[:] = state[:, K.S_X]
-                            self.velocity[:] = state[:, K.S_V]
-                        else:
+                            status = self._write_outputs(k, hz_req, hz[r], state)
+                        else:   # the faulting step's command is not written
                             hz[r] = self.hz
+                            kernel_detail = _kernel_detail(status, k, vs, state, self.rig)
                         t_done = perf()
                         load[r] = load_row
                         cmd[r] = state[:, K.S_X]
@@ -480,6 +533,13 @@ class DaqBackend:
                             fired.append((k, k * plan.dt + late_by + (t_fire - t_read),
                                           time.time(), t_fire))
                             ack_deadline = k + ack_steps
+                        if trigger_fault is not None:
+                            why = trigger_fault()
+                            if why:
+                                when = ", before the trigger was due" if triggers else ""
+                                trial = f"trial {self.trial.id}, " if self.trial else ""
+                                code = finish(S.TRIGGER_FAULT, f"{why} ({trial}step {k}{when})")
+                                break
                         if ack_deadline is not None and k >= ack_deadline:
                             if self.trigger.acknowledged() is None:
                                 code = finish(S.TRIGGER_FAULT, f"the Teensy did not acknowledge "
@@ -502,15 +562,16 @@ class DaqBackend:
                 except KeyboardInterrupt:
                     code = K.INTERRUPTED
                 finally:
+                    t_stop = perf()
                     self.watchdog.disarm()
+                    if code != K.OK:
+                        self._stop_in_loop(code, t_stop)
                     try:
                         ft.stop()
                     except io.errors:
                         pass
         finally:
             self.in_loop = False
-        if code == K.INTERRUPTED and self.stop_level >= IMMEDIATE:
-            self._halt()
         if code == K.OK and ack_deadline is not None:      # the trigger fired near the end
             t_end = time.monotonic() + max(ack_deadline - done, 1) * plan.dt
             while self.trigger.acknowledged() is None and time.monotonic() < t_end:
@@ -544,7 +605,7 @@ class DaqBackend:
             info["watchdog_timeout_s"] = self.watchdog.timeout
             info["max_late_steps"] = float(self.max_late_steps)
         if code not in (K.OK, K.INTERRUPTED):
-            text = S.describe(code)
+            text = S.describe(code) or env.get("kernel_detail")
             if text:
                 info["exit_detail"] = text
         elif code == K.INTERRUPTED and self.stop_reason:
@@ -554,3 +615,19 @@ class DaqBackend:
             label = f"trial {self.trial.id} " if self.trial is not None else ""
             self.report(format_summary(info, label=label))
         return seg
+
+
+def _kernel_detail(status: int, k: int, volts: np.ndarray, state: np.ndarray, rig: Rig) -> str:
+    """The facts behind a kernel fault at step ``k`` (the ``exit_detail`` attribute)."""
+    if status == K.NONFINITE_LOAD:
+        bad = [c for c in range(6) if not np.all(np.isfinite(volts[:, c]))]
+        chans = ", ".join(f"{rig.ft_sensor.channels[c]} ({rig.wiring.ft[c]})" for c in bad)
+        return f"F/T {chans or 'load'} not finite at step {k}"
+    for base, what in ((K.FOLLOWING_ERROR, "from its command"),
+                       (K.MEASURED_JUMP, "from the previous step's")):
+        if base <= status < base + 4:
+            i = status - base
+            unit, scale = ("deg", 180 / math.pi) if rig.axes[AXES[i]].rotary else ("mm", 1e3)
+            return (f"{AXES[i]} measured {state[i, K.S_MEAS] * scale:+.5g} {unit}, "
+                    f"{state[i, K.S_ERR] * scale:+.4g} {unit} {what}, at step {k}")
+    return ""

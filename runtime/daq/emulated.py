@@ -18,10 +18,24 @@ segment time ``at`` [s] of the first segment of kind ``in`` (default
 ``daq_error`` (a read raises a DAQmx-like error), ``stall`` (the host stops
 for ``for`` seconds), ``slow`` (each step takes ``extra`` seconds longer for
 ``for`` seconds), ``saturate`` (a load spike on channel ``channel``),
-``load_step`` (a lab-frame load ``load``, 6 values, N and N m, added);
+``load_step`` (a lab-frame load ``load``, 6 values, N and N m, added),
+``nan_volts`` (channel ``channel`` reads NaN from then on), ``servo_stall``
+(axis ``axis``, default theta, stops where it is: the drive no longer
+follows its pulses), ``encoder_jump`` (the ``axis`` encoder gains ``counts``
+counts, default 1000, from then on: lost or spurious counts),
+``counter_drop`` (the ``axis`` pulse-frequency write, default theta, is not
+applied from then on; ``mode``: ``raise`` -- the write fails with a DAQmx-like
+error, ``stale`` -- it returns the frequency the counter still makes, as a
+readback would, ``silent`` -- it reports the requested frequency), ``hook``
+(calls ``call()`` once, e.g. to unplug the PIV Teensy mid-trial);
 and ``brake_stuck`` (the brake never releases), ``load_offset`` (a constant
 extra lab-frame load, 6 values, N and N m), ``no_ack`` (the in-process
 trigger never acknowledges).
+
+``log`` (a bounded deque) keeps what the hardware saw, for timing tests:
+``(perf_counter time, "write", axis, Hz)`` for every pulse-frequency write,
+``(t, "brake", engaged)``, ``(t, "stop_outputs")`` and ``(t, "read", samples)``
+for each F/T read returned.
 """
 
 from __future__ import annotations
@@ -29,6 +43,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
 from typing import Optional
 
 import numpy as np
@@ -46,30 +61,33 @@ THETA, Z = 3, 2
 SPIN_S = 0.0002        # the last 0.2 ms before a sample is due are spun, not slept
 MAX_CATCHUP_S = 5.0    # after a long idle, the plant (at rest) skips ahead
 DRIVE_FILTER_S = 0.004   # the emulated drive's input smoothing time constant
+LOG_ENTRIES = 200_000    # the hardware log keeps the last ~40 s of a 1 kHz loop
 
 
 @njit(cache=True)
 def plant_step(ps, delay, slot, cmd, smooth, alpha, u, phi, gamma, omega, zeta, dt, hydro_model,
                hs, hp, kin, fluid, lab, lab_prev, payload, calib_inv, bias, noise_sub,
-               range_volts, lsb, extra_load, z_braked, z_hold, volts_out, scratch6):
+               range_volts, lsb, extra_load, held, held_pos, volts_out, scratch):
     """One control step of the emulated rig: each drive's input smoothing, the transport
-    delay, the servos, flow, payload, sensor volts of the step's samples."""
+    delay, the servos, flow, payload, sensor volts of the step's samples.  A ``held``
+    axis (Z under its brake, a stalled servo) stays at ``held_pos``."""
     for i in range(4):
         smooth[i] += alpha * (cmd[i] - smooth[i])
         u[i] = delay[i, slot]
         delay[i, slot] = smooth[i]
     servo_step(ps, u, phi, gamma, omega, zeta, dt)
-    if z_braked:
-        ps[2, X_POS] = z_hold
-        ps[2, X_VEL] = 0.0
-        ps[2, X_ACC] = 0.0
+    for i in range(4):
+        if held[i]:
+            ps[i, X_POS] = held_pos[i]
+            ps[i, X_VEL] = 0.0
+            ps[i, X_ACC] = 0.0
     kinematics(ps, kin)
     hydro_step(hydro_model, hs, hp, kin, dt, fluid)
     sensor_load(fluid, ps, payload, lab)
     for c in range(6):
         lab[c] += extra_load[c]
     sensor_volts(lab_prev, lab, ps[3, X_POS], calib_inv, bias, noise_sub, range_volts, lsb,
-                 volts_out, scratch6)
+                 volts_out, scratch)
     for c in range(6):
         lab_prev[c] = lab[c]
 
@@ -118,13 +136,20 @@ class EmulatedRig:
             self.extra_load[:] = np.asarray(self.faults["load_offset"], dtype=float)
         self.brake_engaged = True
         self.z_hold = float(home[Z])
+        self.held = np.zeros(4, dtype=np.bool_)      # axes that do not move (brake, stall)
+        self.held_pos = home.copy()
+        self.stalled = np.zeros(4, dtype=np.bool_)
+        self.encoder_offset = np.zeros(4)            # counts added to each encoder
+        self.dropped = {}                            # axis -> mode of a dropped counter
+        self.nan_channels: list[int] = []
+        self.log: deque = deque(maxlen=LOG_ENTRIES)
         self.z_hold_hz = None
         self.theta0 = float(home[THETA])
         self.lock = threading.RLock()
         self.rng = np.random.default_rng([int(seed) & 0xFFFFFFFF, 0xE3])
         self.noise = np.zeros((0, 6))
         self.noise_at = 0
-        self.scratch6 = np.zeros(6)
+        self.scratch = np.zeros((2, 6))  # sensor_volts' work array
         # the clock: plant step j covers (t_origin + j dt, t_origin + (j + 1) dt]
         self.t_origin = time.perf_counter()
         self.j = 0
@@ -160,12 +185,14 @@ class EmulatedRig:
                 noise_sub = self.noise[self.noise_at:self.noise_at + self.n_sub]
                 self.noise_at += self.n_sub
                 slot = self.j % self.D
-                z_braked = self.brake_engaged
+                self.held[Z] = self.brake_engaged or self.stalled[Z]
+                if not self.stalled[Z]:
+                    self.held_pos[Z] = self.z_hold
                 plant_step(self.ps, self.delay, slot, self.cmd, self.smooth, self.alpha, self.u,
                            pp.phi, pp.gamma, pp.omega, pp.zeta, self.dt, self.hydro, self.hs, self.hp, self.kin, self.fluid,
                            self.lab, self.lab_prev, pp.payload, pp.calib_inv, pp.bias, noise_sub,
-                           pp.range_volts, pp.lsb, self.extra_load, z_braked, self.z_hold,
-                           self.step_volts, self.scratch6)
+                           pp.range_volts, pp.lsb, self.extra_load, self.held, self.held_pos,
+                           self.step_volts, self.scratch)
                 if self.acquiring and self.j >= self.acq_step0:
                     cap = self.buffer.shape[0]
                     if self.produced - self.consumed + self.n_sub > cap:
@@ -189,6 +216,38 @@ class EmulatedRig:
         if time.perf_counter() - self.segment_t0 < float(spec.get("at", 0.0)):
             return None
         return spec
+
+    def _inject_step_faults(self) -> None:
+        """The faults that change the rig from a time on (checked at each F/T read)."""
+        spec = self._due("servo_stall")
+        if spec is not None:
+            self.fired.add("servo_stall")
+            i = AXES.index(spec.get("axis", "theta"))
+            with self.lock:
+                self.advance()
+                self.stalled[i] = self.held[i] = True
+                self.held_pos[i] = self.ps[i, X_POS]
+                self.events.append(("servo_stall", self.j - self.acq_step0, time.perf_counter()))
+        spec = self._due("encoder_jump")
+        if spec is not None:
+            self.fired.add("encoder_jump")
+            i = AXES.index(spec.get("axis", "theta"))
+            self.encoder_offset[i] += float(spec.get("counts", 1000))
+            self.events.append(("encoder_jump", self.j - self.acq_step0, time.perf_counter()))
+        spec = self._due("counter_drop")
+        if spec is not None:
+            self.fired.add("counter_drop")
+            self.dropped[AXES.index(spec.get("axis", "theta"))] = spec.get("mode", "stale")
+            self.events.append(("counter_drop", self.j - self.acq_step0, time.perf_counter()))
+        spec = self._due("nan_volts")
+        if spec is not None:
+            self.fired.add("nan_volts")
+            self.nan_channels.append(int(spec.get("channel", 2)))
+        spec = self._due("hook")
+        if spec is not None:
+            self.fired.add("hook")
+            self.events.append(("hook", self.j - self.acq_step0, time.perf_counter()))
+            spec["call"]()
 
     # --- plant-side hooks of the backend ---------------------------------------------------
     def prepare(self, trial) -> None:
@@ -217,13 +276,14 @@ class EmulatedRig:
     def stop_outputs(self) -> None:
         with self.lock:
             self.advance()
+            self.log.append((time.perf_counter(), "stop_outputs"))
             self.outputs_on[:] = False
             for i in range(4):
                 self.hold_axis(i)
 
     def hold_axis(self, i: int) -> None:
         """A drive without pulses holds where it is (targets, smoothing, delay line)."""
-        x = self.ps[i, X_POS]
+        x = self.held_pos[i] if self.stalled[i] else self.ps[i, X_POS]
         self.cmd[i] = self.smooth[i] = x
         self.delay[i, :] = x
 
@@ -276,6 +336,7 @@ class EmulatedFT:
             ch = int(spec.get("channel", 2))
             with e.lock:
                 e.extra_load[ch] += float(spec.get("load", 1e4))
+        e._inject_step_faults()
         need = e.consumed + n
         j_need = e.acq_step0 + (need + e.n_sub - 1) // e.n_sub - 1
         t_ready = e.step_time(j_need)
@@ -296,7 +357,10 @@ class EmulatedFT:
             for s in range(n):
                 out[s] = e.buffer[(e.consumed + s) % cap]
             e.consumed = need
+        for ch in e.nan_channels:
+            out[:n, ch] = np.nan                 # a broken channel (open input, bad cable)
         self.last_lateness = now - t_ready
+        e.log.append((now, "read", n))
         # samples acquired since the last one returned (the DAQ samples continuously)
         return max(int(self.last_lateness * self.rate), 0)
 
@@ -322,6 +386,16 @@ class EmulatedCommand:
     def write(self, hz: float) -> float:
         e, i = self.emu, self.axis
         f = coerce_counter_hz(hz)
+        e.log.append((time.perf_counter(), "write", i, f))
+        drop = e.dropped.get(i)
+        if drop == "raise":
+            raise HardwareError(f"emulated DAQmx error -200010: writing {f:.6g} Hz to the "
+                                f"{AXES[i]} pulse train failed (finite or infinite timeout "
+                                f"expired before the write completed)")
+        if drop == "stale":
+            return float(e.hz[i])             # not applied: the counter still makes the old one
+        if drop == "silent":
+            return f                          # not applied, and reported as applied
         with e.lock:
             if not e.outputs_on[i]:
                 return f                      # a stopped pulse train: the drive holds
@@ -351,7 +425,7 @@ class EmulatedEncoder:
     def read(self) -> float:
         e = self.emu
         x = e.ps[self.axis, X_POS] - e.theta0      # the plant is advanced by the FT read
-        return float(math.floor(x / self.step + 0.5))
+        return float(math.floor(x / self.step + 0.5)) + e.encoder_offset[self.axis]
 
 
 class EmulatedBrake:
@@ -367,6 +441,7 @@ class EmulatedBrake:
             return                                 # the relay never releases
         with e.lock:
             e.advance()
+            e.log.append((time.perf_counter(), "brake", engaged))
             if engaged and not e.brake_engaged:
                 e.z_hold = float(e.ps[Z, X_POS])
                 e.z_hold_hz = float(e.hz[Z])

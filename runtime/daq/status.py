@@ -1,4 +1,4 @@
-"""Fault codes of the daq backend (>= 50; the kernel's are below) and their text.
+"""Fault codes of the daq backend (50-59; the kernel's are below and from 60) and their text.
 
 ``describe(status)`` gives the ``exit_reason`` text for a code, including the
 detail of the most recent occurrence (the DAQmx error text, the stalled time,
@@ -16,7 +16,8 @@ DAQ_TIMEOUT = 51      # the hardware-paced read did not complete in time
 LOOP_STALL = 52       # the watchdog saw no step for longer than its timeout
 LATE_STEPS = 53       # more than N consecutive late steps
 BRAKE_FAULT = 54      # Z commanded to move while its brake is engaged
-TRIGGER_FAULT = 55    # the PIV trigger could not be fired or was not acknowledged
+TRIGGER_FAULT = 55    # the PIV trigger could not be fired, was not acknowledged or vanished
+COUNTER_FAULT = 56    # an axis's pulse-frequency write failed or was not applied
 
 TEXT = {
     DAQ_ERROR: "DAQ error",
@@ -25,6 +26,7 @@ TEXT = {
     LATE_STEPS: "too many consecutive late control steps",
     BRAKE_FAULT: "Z commanded to move while its brake is engaged",
     TRIGGER_FAULT: "PIV trigger fault",
+    COUNTER_FAULT: "axis command fault",
 }
 
 _detail: dict[int, str] = {}

@@ -17,7 +17,10 @@ The host opens the port (a clear :class:`TriggerError` if it is missing),
 checks ``PONG`` within the timeout, sets the width, and fires without
 waiting: :meth:`SerialTrigger.fire` writes ``FIRE`` and returns the host time
 at once (a real-time step cannot wait for a USB round trip); a reader thread
-collects the ``ACK`` and :meth:`SerialTrigger.acknowledged` reports it.
+collects the ``ACK`` and :meth:`SerialTrigger.acknowledged` reports it.  A port
+that vanishes (the Teensy unplugged, its USB reset) ends the reader thread with
+an error that :meth:`SerialTrigger.fault` reports; the daq loop asks it every
+step of a PIV trial.
 """
 
 from __future__ import annotations
@@ -102,8 +105,9 @@ class SerialTrigger:
         while not self._closed.is_set():
             try:
                 chunk = self.serial.read(64)
-            except Exception as exc:  # noqa: BLE001 - a vanished port: reported on the next ack check
-                self._errors.append(f"read from {self.port} failed: {exc}")
+            except Exception as exc:  # noqa: BLE001 - a vanished port: the loop sees fault()
+                if not self._closed.is_set():
+                    self._errors.append(f"serial port {self.port} vanished (read failed: {exc})")
                 return
             if not chunk:
                 continue
@@ -128,6 +132,15 @@ class SerialTrigger:
         self._send(f"FIRE {self._seq}")
         self._fired[self._seq] = t
         return t
+
+    def fault(self) -> Optional[str]:
+        """Why the trigger can no longer be used (the port vanished, the Teensy reported an
+        error), or None; cheap enough to ask every control step."""
+        if self._errors:
+            return self._errors[-1]
+        if not self._reader.is_alive() and not self._closed.is_set():
+            return f"the reader of {self.port} stopped"
+        return None
 
     def acknowledged(self) -> Optional[tuple[float, float]]:
         if self._errors:

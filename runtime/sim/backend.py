@@ -23,7 +23,7 @@ from ..controller import Controller
 from ..plan import StepPlan, hold_plan
 from ..store import STORE_DTYPE
 from . import hydro as H
-from .loop import HYDRO_IDS, HYDRO_STATES, hydro_init, run_steps
+from .loop import HYDRO_IDS, HYDRO_STATES, hydro_init, run_steps, scratch_arrays
 from .plant import GRAVITY, X_POS, noise_table, plant_params, trial_rng
 
 CHUNK_SECONDS = 20.0   # Ctrl-C is seen between chunks of compiled steps
@@ -51,6 +51,7 @@ class SimBackend:
         self.lab_prev = np.zeros(6)
         self.raw_volts = raw_volts
         self._noise: Optional[np.ndarray] = None
+        self._scratch = scratch_arrays(self.pp.n_sub)
         self.time = 0.0
         self.brake = True
 
@@ -130,13 +131,13 @@ class SimBackend:
             for k0 in range(0, n, chunk):
                 k1 = min(k0 + chunk, n)
                 last = run_steps(k0, k1, plan.traj, plan.mode, plan.weight, plan.passive,
-                                 plan.extra, plan.sos, c.zi, plan.travel, plan.cmap, plan.dt,
+                                 plan.extra, plan.sos, c.zi, plan.limits, plan.cmap, plan.dt,
                                  c.bias, c.calib, c.state, self.ps, self.delay, pp.phi, pp.gamma,
                                  pp.omega, pp.zeta, pp.counts, pp.payload, pp.calib_inv, pp.bias,
                                  table, noise_state, pp.range_volts, pp.lsb, n_sub, self.hydro,
                                  self.hs,
                                  self.hp, self.lab_prev, load, cmd, meas, vel, acc, mode, hz,
-                                 volts, record, record and volts_wanted, status)
+                                 volts, record, record and volts_wanted, status, *self._scratch)
                 done = last + 1
                 self.time += (k1 - k0) * plan.dt
                 code = int(status[0])

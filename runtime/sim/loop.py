@@ -50,40 +50,29 @@ def kinematics(ps, kin):
     kin[6], kin[7], kin[8] = ps[0, X_ACC], ps[1, X_ACC], ps[THETA, X_ACC]
 
 
-@njit(cache=True)
-def run_steps(k0, k1, traj, mode, weight, passive, extra, sos, zi, travel, cmap, dt,
-              bias_est, calib, cstate,
-              ps, delay_buf, phi, gamma, omega, zeta, counts, payload, calib_inv, bias_true,
-              noise_table, noise_state, range_volts, lsb, n_sub, hydro_model, hs, hp, lab_prev,
-              rec_load, rec_cmd, rec_meas, rec_vel, rec_acc, rec_mode, rec_hz, rec_volts,
-              record, record_volts, status_out):
-    """Run steps [k0, k1); returns the index of the last step run (k1 - 1 unless a
-    fault stopped it, in which case ``status_out[0]`` holds the status).
-    Each step's sensor noise is a random block of ``noise_table`` (see plant.noise_rows)."""
-    return _steps(k0, k1, traj, mode, weight, passive, extra, sos, zi, travel, cmap, dt,
-                  bias_est, calib, cstate,
-                  ps, delay_buf, phi, gamma, omega, zeta, counts, payload, calib_inv, bias_true,
-                  noise_table, noise_state, range_volts, lsb, n_sub, hydro_model, hs, hp, lab_prev,
-                  rec_load, rec_cmd, rec_meas, rec_vel, rec_acc, rec_mode, rec_hz, rec_volts,
-                  record, record_volts, status_out,
-                  np.empty((n_sub, 6)), np.empty(6), np.empty(6), np.empty(6), np.empty(9),
-                  np.empty(6), np.empty(4), np.empty(4), np.empty(4))
+def scratch_arrays(n_sub: int) -> tuple[np.ndarray, ...]:
+    """The work arrays of :func:`run_steps` (its last nine arguments), made once per backend."""
+    return (np.empty((n_sub, 6)), np.empty((2, 6)), np.empty(6), np.empty(6), np.empty(9),
+            np.empty(6), np.empty(4), np.empty(4), np.empty(4))
 
 
 # The per-step functions it calls are inlined (``inline="always"``) and the loop
 # is compiled without numba's reference counting (``_nrt=False``: it allocates
-# nothing, every array is the caller's): the atomic incref/decref of each array
-# argument on each inlined call were ~40 % of a step (672 -> 427 ns per step on
-# passive-pitch-validation, identical output).  The scratch arrays come from
-# run_steps above.
+# nothing, every array is the caller's, scratch included): the atomic
+# incref/decref of each array argument on each inlined call were ~40 % of a step
+# (672 -> 427 ns per step on passive-pitch-validation, identical output).
 @njit(cache=True, _nrt=False)
-def _steps(k0, k1, traj, mode, weight, passive, extra, sos, zi, travel, cmap, dt,
-           bias_est, calib, cstate,
-           ps, delay_buf, phi, gamma, omega, zeta, counts, payload, calib_inv, bias_true,
-           noise_table, noise_state, range_volts, lsb, n_sub, hydro_model, hs, hp, lab_prev,
-           rec_load, rec_cmd, rec_meas, rec_vel, rec_acc, rec_mode, rec_hz, rec_volts,
-           record, record_volts, status_out,
-           volts, scratch, fluid, lab, kin, load, hz, u, meas):
+def run_steps(k0, k1, traj, mode, weight, passive, extra, sos, zi, limits, cmap, dt,
+              bias_est, calib, cstate,
+              ps, delay_buf, phi, gamma, omega, zeta, counts, payload, calib_inv, bias_true,
+              noise_table, noise_state, range_volts, lsb, n_sub, hydro_model, hs, hp, lab_prev,
+              rec_load, rec_cmd, rec_meas, rec_vel, rec_acc, rec_mode, rec_hz, rec_volts,
+              record, record_volts, status_out,
+              volts, scratch, fluid, lab, kin, load, hz, u, meas):
+    """Run steps [k0, k1); returns the index of the last step run (k1 - 1 unless a
+    fault stopped it, in which case ``status_out[0]`` holds the status).
+    Each step's sensor noise is a random block of ``noise_table`` (see plant.noise_rows);
+    the last nine arguments are :func:`scratch_arrays`."""
     D = delay_buf.shape[1]
     for k in range(k0, k1):
         # 1. servos follow the command issued D steps ago
@@ -91,8 +80,10 @@ def _steps(k0, k1, traj, mode, weight, passive, extra, sos, zi, travel, cmap, dt
         for i in range(4):
             u[i] = delay_buf[i, slot]
         servo_step(ps, u, phi, gamma, omega, zeta, dt)
-        for i in range(4):
+        for i in range(4):  # every axis is measured in the sim (the kernel checks them)
             meas[i] = encoder_reading(ps[i, X_POS], counts[i])
+            cstate[i, K.S_MEAS] = meas[i]
+            cstate[i, K.S_MSET] = 1.0
         # 2. the flow on the moving foil, 3. what the sensor reads
         kinematics(ps, kin)
         hydro_step(hydro_model, hs, hp, kin, dt, fluid)
@@ -103,7 +94,7 @@ def _steps(k0, k1, traj, mode, weight, passive, extra, sos, zi, travel, cmap, dt
             lab_prev[c] = lab[c]
         # 4. the controller, exactly as on the rig
         status = K.controller_step(k, volts, bias_est, calib, meas[THETA], traj, mode, weight,
-                                   passive, extra, sos, zi, travel, cmap, dt, range_volts,
+                                   passive, extra, sos, zi, limits, cmap, dt, range_volts,
                                    cstate, load, hz)
         for i in range(4):
             delay_buf[i, slot] = cstate[i, K.S_X]

@@ -132,11 +132,12 @@ def sensor_volts(lab_prev, lab_now, theta, calib_inv, bias, noise_sub, range_vol
     """Volts of the ``n_sub`` sensor samples of one step: the load interpolated over
     the step, rotated into the sensor frame, inverse-calibrated, biased, plus the
     white noise ``noise_sub`` (n_sub, 6) volts, clipped and rounded to the DAQ's
-    nearest code.  ``f`` (6) is unused, kept for the callers' signature.
+    nearest code.  ``f`` is a (2, 6) scratch array (no allocation per step).
 
     Rotation and calibration are linear, so they are applied to the step's two
     end loads and the samples interpolate the volts (2 instead of n_sub 6x6
-    products)."""
+    products); the samples then run over the six channels, contiguous in
+    memory, which the compiler vectorises."""
     n = out_sub.shape[0]
     c, s = math.cos(theta), math.sin(theta)
     # lab -> sensor frame: rotate by -theta about Z, at both ends of the step
@@ -145,16 +146,18 @@ def sensor_volts(lab_prev, lab_now, theta, calib_inv, bias, noise_sub, range_vol
     q0, q1 = c * lab_now[0] + s * lab_now[1], -s * lab_now[0] + c * lab_now[1]
     q3, q4 = c * lab_now[3] + s * lab_now[4], -s * lab_now[3] + c * lab_now[4]
     p2, p5, q2, q5 = lab_prev[2], lab_prev[5], lab_now[2], lab_now[5]
-    per_code = 1.0 / lsb
-    top = range_volts - lsb
     for r in range(6):
         a = calib_inv[r]
         v0 = a[0] * p0 + a[1] * p1 + a[2] * p2 + a[3] * p3 + a[4] * p4 + a[5] * p5
         v1 = a[0] * q0 + a[1] * q1 + a[2] * q2 + a[3] * q3 + a[4] * q4 + a[5] * q5
-        per_sample = (v1 - v0) / n   # a local, not f[r]: the stores below cannot alias it
-        v0 += bias[r]
-        for j in range(n):
-            v = v0 + (j + 1.0) * per_sample + noise_sub[j, r]
+        f[0, r] = v0 + bias[r]        # volts at the start of the step
+        f[1, r] = (v1 - v0) / n       # and their change per sample
+    per_code = 1.0 / lsb
+    top = range_volts - lsb
+    for j in range(n):
+        w = j + 1.0
+        for r in range(6):
+            v = f[0, r] + w * f[1, r] + noise_sub[j, r]
             v = min(max(v, -range_volts), top)
             out_sub[j, r] = np.rint(v * per_code) * lsb
 

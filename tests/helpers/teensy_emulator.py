@@ -5,7 +5,8 @@ code opens ``teensy.port`` (the slave, ``/dev/pts/N``) with pyserial exactly as
 it would open ``/dev/ttyACM0``, and a thread answers the protocol of
 ``runtime/daq/trigger.py``.  Options make it misbehave: ``silent`` (never
 answers), ``no_ack`` (answers PING/WIDTH but never acknowledges a FIRE),
-``identity`` (what PONG says).  ``fires`` lists (seq, micros, width) of each
+``identity`` (what PONG says); :meth:`unplug` makes it vanish mid-run.  ``fires``
+lists (seq, micros, width) of each
 pulse, as a logic analyser on the TTL line would.
 """
 
@@ -31,6 +32,8 @@ class TeensyEmulator:
         self.lines: list[str] = []
         self._t0 = time.perf_counter()
         self._stop = threading.Event()
+        self.unplugged = threading.Event()
+        self.unplugged_at = None
 
     def micros(self) -> int:
         return int((time.perf_counter() - self._t0) * 1e6) & 0xFFFFFFFF
@@ -44,13 +47,30 @@ class TeensyEmulator:
         return self
 
     def __exit__(self, *exc) -> None:
+        if self._stop.is_set():            # unplugged: wait for the port to be gone
+            self.unplugged.wait(timeout=2.0)
+        else:
+            self._stop.set()
+            self._close()
+
+    def unplug(self) -> None:
+        """The Teensy disappears (USB cable pulled): the pty's master side closes, so the
+        host's port reports an I/O error and /dev/pts/N goes away.  Returns at once (it
+        may be called inside a control step); ``unplugged`` is set when the port is gone."""
         self._stop.set()
-        self._thread.join(timeout=1.0)
+        threading.Thread(target=self._close, daemon=True).start()
+
+    def _close(self) -> None:
+        self._thread.join(timeout=1.0)    # then no thread touches the descriptors
         for fd in (self.master, self.slave):
-            try:
-                os.close(fd)
-            except OSError:
-                pass
+            if fd >= 0:
+                try:
+                    os.close(fd)
+                except OSError:
+                    pass
+        self.master = self.slave = -1
+        self.unplugged_at = time.perf_counter()
+        self.unplugged.set()
 
     def _send(self, text: str) -> None:
         os.write(self.master, (text + "\n").encode("ascii"))
@@ -58,7 +78,10 @@ class TeensyEmulator:
     def _run(self) -> None:
         buf = b""
         while not self._stop.is_set():
-            ready, _, _ = select.select([self.master], [], [], 0.02)
+            try:
+                ready, _, _ = select.select([self.master], [], [], 0.02)
+            except (OSError, ValueError):     # unplugged
+                return
             if not ready:
                 continue
             try:
@@ -71,7 +94,10 @@ class TeensyEmulator:
                 line = raw.decode("ascii", "replace").strip()
                 if line:
                     self.lines.append(line)
-                    self._handle(line)
+                    try:
+                        self._handle(line)
+                    except OSError:           # unplugged while answering
+                        return
 
     def _handle(self, line: str) -> None:
         if self.silent:
