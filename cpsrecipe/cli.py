@@ -192,6 +192,22 @@ def run(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml
             raise InputError("the results file must end in .h5", key="-o",
                              location=Location(str(output)))
         check_output(output, folder_must_exist=False)
+    pool = None
+    if backend == "sim" and (workers > 1 or scheduler is not None):
+        from .runtime.parallel import make_pool
+
+        pool = make_pool(workers, scheduler)  # the workers start up while we compile
+    try:
+        _run(source, backend, device, trials, set_, output, seed, resume, workers, scheduler,
+             log, pool)
+    except BaseException:
+        if pool is not None:
+            pool.close(cancel=True)
+        raise
+
+
+def _run(source, backend, device, trials, set_, output, seed, resume, workers, scheduler, log,
+         pool) -> None:
     from .runtime.progress import run_with_progress
     from .runtime.runner import run_source
 
@@ -213,7 +229,7 @@ def run(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml
         options = {"backend_options": {"control_dir": control_dir, "report": _err}}
     report = run_with_progress(src, backend=backend, device=device or backend, seed=seed,
                                output=output, resume=resume, select=selection, workers=workers,
-                               scheduler=scheduler, log=log, **options)
+                               scheduler=scheduler, log=log, pool=pool, **options)
     if report.stopped is not None:
         _err(f"run stopped: {report.stopped.reason}; data saved in {report.path}; "
              f"finish it with: cps run {source} --resume {report.path}")

@@ -79,14 +79,24 @@ def tasks_for(trials: Iterable[Trial], rig: Rig, rig_dir: Path, seed: int,
                       compression) for t in trials]
 
 
+def warm() -> None:
+    """A worker's first task: import the simulator and the store (about 1 s), so that
+    it happens while the caller is still compiling the recipe."""
+    from .sim import backend  # noqa: F401  (numba, the kernels' modules, scipy)
+    from . import runner  # noqa: F401  (the store, h5py, hdf5plugin)
+
+
 class _LocalPool:
     """Process pool with the submit/wait shape shared with Dask."""
 
     def __init__(self, workers: int):
         import multiprocessing
 
-        # fork would copy numba's and HDF5's state mid-use; spawn is clean
+        # fork would copy numba's and HDF5's state mid-use; spawn is clean.  The workers
+        # start now and warm up (see make_pool).
         self.pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
+        for _ in range(workers):
+            self.pool.submit(warm)
 
     def submit(self, task: TrialTask) -> Future:
         return self.pool.submit(run_task, task)
@@ -140,6 +150,8 @@ class _DaskPool:
 
 
 def make_pool(workers: int, scheduler: Optional[str]):
+    """Worker processes (or a Dask client), started at once: ``cps run`` makes the pool
+    before it compiles the recipe, so the workers' start-up overlaps the compile."""
     return _DaskPool(scheduler, max(workers, 1)) if scheduler else _LocalPool(max(workers, 1))
 
 

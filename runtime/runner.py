@@ -228,12 +228,13 @@ def run_trials(src: RunSource, *, backend: str = "sim", device: str = "sim", see
                on_state: Callable = lambda state, trial, done, total: None,
                stop_requested: Callable[[], bool] = lambda: False,
                backend_options: Optional[dict] = None, workers: int = 1,
-               scheduler: Optional[str] = None, log: str = "auto") -> RunReport:
+               scheduler: Optional[str] = None, log: str = "auto", pool=None) -> RunReport:
     """Run (or resume) the selected trials; returns what happened.
 
     ``workers > 1`` runs sim trials on that many processes, ``scheduler`` on a
     Dask cluster (``tcp://host:8786``, or ``local`` for a LocalCluster); the
-    results file is written here either way.
+    results file is written here either way; ``pool`` is one made already
+    (``parallel.make_pool``), which this call closes.
     """
     parallel = workers > 1 or scheduler is not None
     if parallel and backend != "sim":
@@ -271,7 +272,7 @@ def run_trials(src: RunSource, *, backend: str = "sim", device: str = "sim", see
                 save_record(result.record, result.status, result.simulated_seconds)
                 on_state(State.SAVE, None, len(report.ran), len(todo))
 
-            pool = make_pool(workers, scheduler)
+            pool = pool or make_pool(workers, scheduler)
             tasks = tasks_for(todo, src.rig, src.rig_dir, seed, log=log, run_name=path.name,
                               compression=writer.compression)
             report.stopped = run_parallel(tasks, pool, save_result)

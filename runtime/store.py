@@ -38,6 +38,7 @@ import os
 import re
 import secrets
 import shutil
+import time
 from collections import Counter
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
@@ -360,6 +361,11 @@ def _write_bytes(path: Path, data: memoryview, durable: bool = True) -> None:
 #: does not survive a failed write (a full disk, RLIMIT_FSIZE): its close() then crashes
 #: the process (segfault), so the disk only ever sees os.write.
 IN_MEMORY_BYTES = 256 << 20
+
+#: the index (the run file's links to the parts) is rewritten once the unlinked trials
+#: reach 1/INDEX_BATCH of the linked ones, or INDEX_SECONDS after the last rewrite
+INDEX_BATCH = 8
+INDEX_SECONDS = 1.0
 
 
 def _ensure_room(final: Path, needed: int, action: str, consequence: str) -> None:
@@ -1024,6 +1030,8 @@ class RunWriter:
         self._lock_fd: int | None = None
         self._closed = False
         self._finalized = False
+        self._unlinked = 0  # trials whose part is written but not yet in the index
+        self._index_time = time.monotonic()
         #: fsync every file and rename (power-cut safe); the sim turns it off (its trials
         #: are regenerable from the seed, and a killed process loses nothing without it)
         self.durable = True
@@ -1205,9 +1213,23 @@ class RunWriter:
         self._linked(tid, part.status)
 
     def _linked(self, tid: str, status: str) -> None:
+        """Record a trial whose part is on disk; rewrite the index (its links) when due.
+
+        The index is rewritten whole (atomically), and each rewrite costs in
+        proportion to the run's trials, so a rewrite per trial would make a long
+        sweep quadratic (168 trials: 3.2 s of the 12 s).  It is rewritten when the
+        unlinked trials reach 1/INDEX_BATCH of the linked ones, when INDEX_SECONDS
+        have passed (every trial of a rig run), and at close.  A part not yet linked
+        is whole on disk: ``resume`` adopts it, so nothing is lost in a crash.
+        """
         new = tid not in self._trials
         self._trials[tid] = status
-        if new:  # links are by name: a replaced part needs no new index
+        if not new:  # links are by name: a replaced part needs no new index
+            return
+        self._unlinked += 1
+        linked = len(self._trials) - self._unlinked
+        if (self._unlinked * INDEX_BATCH >= linked
+                or time.monotonic() - self._index_time >= INDEX_SECONDS):
             self._write_index()
 
     def finalize(self) -> Path:
@@ -1235,6 +1257,9 @@ class RunWriter:
 
     def close(self) -> None:
         """Release the writer lock; the run stays resumable (linked form unless finalized)."""
+        if self._unlinked and not self._finalized and not self._closed:
+            with suppress(OSError, ResultsError):  # else resume adopts the parts
+                self._write_index()
         if self._lock_fd is not None:
             with suppress(OSError):
                 os.close(self._lock_fd)
@@ -1300,6 +1325,8 @@ class RunWriter:
             g = f.create_group("trials")
             for tid in self.trial_ids():
                 g[tid] = h5py.ExternalLink(f"{self.parts.name}/{tid}.h5", f"/trials/{tid}")
+        self._unlinked = 0
+        self._index_time = time.monotonic()
 
     def _split(self, tids: list[str]) -> None:
         """Copy trials of a consolidated run file back into part files."""
