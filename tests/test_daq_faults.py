@@ -301,12 +301,20 @@ def assert_stopped_at_once(be, rec: dict, code: int) -> dict:
     return figures
 
 
-def test_following_error_stalled_servo(project):
-    rep, be, trials = run(project, PITCH_20, faults={"servo_stall": {"at": 0.5, "axis": "theta"}})
+def following_error_trial(project, **kw):
+    """Run PITCH_20 with ``kw`` (faults, backend, setup); its one trial must end in a theta
+    following-error fault.  Returns (report, backend, trials, record, exit_reason)."""
+    rep, be, trials = run(project, PITCH_20, **kw)
     rec = first_trial(rep.path)
     assert rec["status"] == "faulted"
     reason = rec["exit_reason"]
     assert reason.startswith("theta following error ") and "> limit 4 deg" in reason, reason
+    return rep, be, trials, rec, reason
+
+
+def test_following_error_stalled_servo(project):
+    rep, be, trials, rec, reason = following_error_trial(
+        project, faults={"servo_stall": {"at": 0.5, "axis": "theta"}})
     assert f"(trial {trials[0].id})" in reason and "11 ms earlier" in reason
     assert "from its command" in rec["attrs"]["timing_exit_detail"]
     assert_kept(rec, 480, 700)                      # 0.5 s, then the error grows past 4 deg
@@ -327,11 +335,8 @@ def test_following_error_on_the_simulator(project):
         be.pp.phi[3] = np.eye(2)
         be.pp.gamma[3] = 0.0
 
-    rep, be, trials = run(project, PITCH_20, backend="sim", setup=stall_theta)
-    rec = first_trial(rep.path)
-    assert rec["status"] == "faulted"
-    reason = rec["exit_reason"]
-    assert reason.startswith("theta following error 4") and "> limit 4 deg" in reason, reason
+    _, _, _, rec, reason = following_error_trial(project, backend="sim", setup=stall_theta)
+    assert reason.startswith("theta following error 4"), reason
     d = rec["datasets"]
     n = len(d["time"])
     assert 200 < n < 600 and np.all(d["axes/theta/measured"] == 0.0)
@@ -367,11 +372,8 @@ def test_counter_write_not_applied(project):
 
 def test_counter_write_silently_dropped_is_a_following_error(project):
     """A write that reports success but never reaches the drive: theta's encoder sees it."""
-    rep, be, trials = run(project, PITCH_20, faults={"counter_drop": {"at": 0.5, "mode": "silent"}})
-    rec = first_trial(rep.path)
-    assert rec["status"] == "faulted"
-    reason = rec["exit_reason"]
-    assert reason.startswith("theta following error") and "> limit 4 deg" in reason, reason
+    _, be, _, rec, reason = following_error_trial(
+        project, faults={"counter_drop": {"at": 0.5, "mode": "silent"}})
     assert "a command the drive did not get" in reason
     assert_kept(rec, 480, 700)
     assert_stopped_at_once(be, rec, K.FOLLOWING_ERROR + 3)
