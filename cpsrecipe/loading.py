@@ -136,7 +136,7 @@ def _data_path(data: Any, loc: tuple, kind: str = "missing") -> list:
 
     A union tag can also be a key of the data (the ``expression`` trajectory has an
     ``expression`` key), so each part is either walked or skipped, and the walk that
-    names the most parts wins (ties: walk).
+    names the most parts wins (ties: the one ending at the error's own key, then walk).
     """
     memo: dict[tuple[int, int], list] = {}
 
@@ -159,7 +159,12 @@ def _data_path(data: Any, loc: tuple, kind: str = "missing") -> list:
             take = [part]  # a missing or unknown key: name it (not a union tag)
         else:
             return skip
-        return take if len(take) >= len(skip) else skip
+        return take if score(take) >= score(skip) else skip
+
+    def score(path: list) -> tuple[int, bool]:
+        # more parts named; on a tie, the walk that reaches the key the error is about
+        # (``position`` in ``{trajectory: expression, expression: ..., position: ...}``)
+        return len(path), path[-1:] == [loc[-1]]
 
     return walk(data, 0)
 
@@ -193,7 +198,8 @@ def validation_errors(exc: ValidationError, data: Any, source: SourceMap,
         path = _data_path(data, err["loc"], err["type"])
         kind, msg = err["type"], err["msg"]
         if kind == "extra_forbidden":
-            msg = f"unknown key {path[-1]!r}" + close_matches(str(path[-1]), vocab)
+            # a key valid elsewhere in the recipe is not its own suggestion here
+            msg = f"unknown key {path[-1]!r}" + close_matches(str(path[-1]), vocab - {str(path[-1])})
         elif kind == "missing":
             msg = f"missing key {path[-1]!r}" if path else "missing key"
             if path:
