@@ -9,11 +9,15 @@ While a run is being written::
     <run>.h5.parts/.lock     flock held by the one writer
 
 Every file is written whole under a temporary name in its final folder
-(``.<name>.tmp-<pid>-<hex>``), closed, fsync'ed and moved into place with
-``os.replace`` (then the folder is fsync'ed). A part file therefore appears
-complete or not at all, and the index is always either the previous or the
-next version. No HDF5 file is held open between calls, so ``kill -9`` at any
-moment cannot damage a trial that ``write_trial`` already returned for.
+(``.<name>.tmp-<pid>-<hex>``), closed, fsync'ed (``RunWriter.durable``: on the
+rig, not in the sim) and moved into place with ``os.replace`` (then the folder
+is fsync'ed). A part file therefore appears complete or not at all, and the
+index is always either the previous or the next version; it is rewritten in
+batches (see ``RunWriter._linked``), and a part written but not yet linked is
+adopted by ``resume``. No HDF5 file is held open between calls, so ``kill -9``
+at any moment cannot damage a trial that ``write_trial`` already returned for.
+A trial's part is built in memory (:func:`build_part`, also in worker
+processes) and written with plain writes.
 
 ``finalize()`` copies every part's group (raw compressed chunks, via
 ``h5py`` copy) into one self-contained file, replaces the index with it and
