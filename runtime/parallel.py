@@ -13,6 +13,8 @@ lost worker costs only the rerun of its trial.
 from __future__ import annotations
 
 import functools
+import threading
+from contextlib import suppress
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,7 +22,7 @@ from typing import Callable, Iterable, Iterator, Optional
 
 from ..rig import Rig
 from ..trials import Trial
-from .store import TrialPart, TrialRecord, build_part
+from .store import PlacedPart, ResultsError, TrialPart, TrialRecord, build_part, place_part
 from .supervisor import Run, RunStopped, TrialOutcome, supervise
 
 
@@ -36,11 +38,13 @@ class TrialTask:
     log: str = "control"
     run_name: str = ""            # the results file's name (recorded in the part file)
     compression: Optional[dict] = None  # the run's compression spec (RunWriter.compression)
+    parts_dir: str = ""           # the run's parts folder, if this worker can write there
 
 
 @dataclass
 class TaskResult:
-    record: TrialRecord | TrialPart   # a part (compressed here) unless too large to build in memory
+    record: TrialRecord | TrialPart | PlacedPart   # a part (compressed here; placed in the
+    # parts folder here when the task has one) unless too large to build in memory
     status: str
     simulated_seconds: float
     stopped: Optional[RunStopped] = None
@@ -68,22 +72,27 @@ def run_task(task: TrialTask) -> TaskResult:
     record = trial_record(outcome, rig, task.log)
     if task.compression is not None:  # compress and checksum here, in parallel
         record = build_part(record, task.run_name, task.compression) or record
+        if task.parts_dir and isinstance(record, TrialPart):  # and write it: 4 MB less to send
+            with suppress(ResultsError):  # else the writer writes it, and reports any failure
+                record = place_part(record, task.parts_dir)
     return TaskResult(record, outcome.status, outcome.segment.steps / rig.control_rate, stopped)
 
 
 def tasks_for(trials: Iterable[Trial], rig: Rig, rig_dir: Path, seed: int,
               backend: str = "sim", log: str = "control", run_name: str = "",
-              compression: Optional[dict] = None) -> list[TrialTask]:
+              compression: Optional[dict] = None, parts_dir: str = "") -> list[TrialTask]:
     rig_json = rig.model_dump_json()
     return [TrialTask(t.model_dump_json(), rig_json, str(rig_dir), seed, backend, log, run_name,
-                      compression) for t in trials]
+                      compression, parts_dir) for t in trials]
 
 
 def warm() -> None:
-    """A worker's first task: import the simulator and the store (about 1 s), so that
-    it happens while the caller is still compiling the recipe."""
-    from .sim import backend  # noqa: F401  (numba, the kernels' modules, scipy)
-    from . import runner  # noqa: F401  (the store, h5py, hdf5plugin)
+    """A worker's first task, so that the fork server starts (and imports
+    ``sim.warm``, about 1 s) while the caller is still compiling the recipe."""
+
+
+#: imported once by the fork server the local workers are forked from
+PRELOAD = ["cpsrecipe.runtime.sim.warm"]
 
 
 class _LocalPool:
@@ -92,13 +101,20 @@ class _LocalPool:
     def __init__(self, workers: int):
         import multiprocessing
 
-        # fork would copy numba's and HDF5's state mid-use; spawn is clean.  The workers
-        # start now and warm up (see make_pool).
-        self.pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"))
-        for _ in range(workers):
-            self.pool.submit(warm)
+        # fork would copy numba's and HDF5's state mid-use; a fork server is a clean
+        # process that imports the simulator once (PRELOAD), and each worker is a fork of
+        # it, so the workers start without importing anything.  The first submit waits
+        # for that import (about 1 s): a thread makes it, so that the caller compiles the
+        # recipe meanwhile (see make_pool).
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(PRELOAD)
+        self.pool = ProcessPoolExecutor(workers, mp_context=ctx)
+        self._starting = threading.Thread(target=lambda: [self.pool.submit(warm) for _ in range(workers)],
+                                          name="cps-workers-start", daemon=True)
+        self._starting.start()
 
     def submit(self, task: TrialTask) -> Future:
+        self._starting.join()
         return self.pool.submit(run_task, task)
 
     def completed(self, futures: list) -> Iterator[Future]:
@@ -112,6 +128,7 @@ class _LocalPool:
                 yield done.pop()
 
     def close(self, cancel: bool = False) -> None:
+        self._starting.join()
         self.pool.shutdown(wait=not cancel, cancel_futures=cancel)
 
 

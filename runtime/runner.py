@@ -20,7 +20,7 @@ from .. import __version__
 from ..rig import AXES, LOAD_CHANNELS, Rig
 from ..trials import TrialList
 from .backend import make_backend
-from .store import STORE_DTYPE, ResultsError, RunWriter, TrialPart, TrialRecord
+from .store import STORE_DTYPE, PlacedPart, ResultsError, RunWriter, TrialPart, TrialRecord
 from .supervisor import Run, RunStopped, State, TrialOutcome, supervise
 
 
@@ -207,12 +207,14 @@ def open_writer(src: RunSource, backend: str, device: str, seed: int, output: Op
         except (ResultsError, OSError) as exc:
             raise InputError(f"cannot create the results file: {exc}", key="-o",
                              location=Location(str(path))) from None
+        writer.merge_as_written = not durable  # consolidate during the run (store docstring)
         return writer, path, seed, set(), log
     try:
         writer = RunWriter.resume(resume, durable=durable)
     except (ResultsError, OSError) as exc:
         raise InputError(f"cannot resume: {exc}", key="--resume",
                          location=Location(str(resume))) from None
+    writer.merge_as_written = not durable
     stored = writer.root_attrs
     if stored.get("recipe_sha256") != root_attrs(src, backend, device, seed)["recipe_sha256"]:
         writer.close()
@@ -250,9 +252,10 @@ def run_trials(src: RunSource, *, backend: str = "sim", device: str = "sim", see
     todo = [t for t in trials if t.id not in done]
     report.skipped = [t.id for t in trials if t.id in done]
 
-    def save_record(record: TrialRecord | TrialPart, status: str, seconds: float) -> None:
+    def save_record(record: TrialRecord | TrialPart | PlacedPart, status: str,
+                    seconds: float) -> None:
         try:
-            if isinstance(record, TrialPart):  # built (compressed) by a worker
+            if isinstance(record, (TrialPart, PlacedPart)):  # built (compressed) by a worker
                 writer.write_part(record)
             else:
                 writer.write_trial(record)
@@ -273,8 +276,10 @@ def run_trials(src: RunSource, *, backend: str = "sim", device: str = "sim", see
                 on_state(State.SAVE, None, len(report.ran), len(todo))
 
             pool = pool or make_pool(workers, scheduler)
+            # local workers write their parts themselves; a cluster's send them here
             tasks = tasks_for(todo, src.rig, src.rig_dir, seed, log=log, run_name=path.name,
-                              compression=writer.compression)
+                              compression=writer.compression,
+                              parts_dir="" if scheduler else str(writer.parts))
             report.stopped = run_parallel(tasks, pool, save_result)
         else:
             be = make_backend(backend, src.rig, src.rig_dir, seed=seed, device=device,

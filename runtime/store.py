@@ -10,12 +10,13 @@ While a run is being written::
 
 Every file is written whole under a temporary name in its final folder
 (``.<name>.tmp-<pid>-<hex>``), closed, fsync'ed (``RunWriter.durable``: on the
-rig, not in the sim) and moved into place with ``os.replace`` (then the folder
+rig, not in the sim) and moved into place atomically (``_replace``; then the folder
 is fsync'ed). A part file therefore appears complete or not at all, and the
 index is always either the previous or the next version; it is rewritten in
 batches (see ``RunWriter._linked``), and a part written but not yet linked is
-adopted by ``resume``. No HDF5 file is held open between calls, so ``kill -9``
-at any moment cannot damage a trial that ``write_trial`` already returned for.
+adopted by ``resume``. No file of the record is held open between calls, so
+``kill -9`` at any moment cannot damage a trial that ``write_trial`` already
+returned for (the consolidated copy of ``merge_as_written`` is a temporary file).
 A trial's part is built in memory (:func:`build_part`, also in worker
 processes) and written with plain writes.
 
@@ -23,6 +24,12 @@ processes) and written with plain writes.
 ``h5py`` copy) into one self-contained file, replaces the index with it and
 removes the parts folder. Readers accept both forms; ``RunWriter.resume``
 continues from either (a consolidated run is split back into parts first).
+With ``RunWriter.merge_as_written`` (the sim) each part is also copied into
+that file (open under a temporary name) as soon as it is placed, so that a
+parallel run consolidates while its workers compute and ``finalize`` only
+renames it; the parts stay the record until then, and any trouble (a full
+disk, a replaced trial) falls back to the copy at the end. Not on the rig:
+HDF5 crashes the process when one of its writes fails.
 
 Relative external links are resolved by HDF5 against the folder of the file
 holding the link, so a run moved together with its parts folder stays
@@ -42,13 +49,14 @@ import os
 import re
 import secrets
 import shutil
+import stat
 import time
 from collections import Counter
 from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Iterator, Mapping, NamedTuple
+from typing import Any, Callable, Iterator, Mapping, NamedTuple
 
 import h5py
 import hdf5plugin  # registers the Blosc filter (and others) with HDF5 for reading and writing
@@ -67,8 +75,10 @@ __all__ = [
     "AXES",
     "REQUIRED_ROOT_ATTRS",
     "TrialPart",
+    "PlacedPart",
     "TrialRecord",
     "build_part",
+    "place_part",
     "TrialSummary",
     "RunWriter",
     "ResultsError",
@@ -106,7 +116,9 @@ _LIBVER = ("v108", "v110")  # readable by HDF5 >= 1.10; checksummed metadata
 STORE_DTYPE = np.float32   # samples: exact for the 16-bit sensor volts; ~1e-7 relative elsewhere
 _CHUNK_BYTES = 512 * 1024  # target chunk size (fits the default 1 MiB chunk cache)
 _ID_RE = re.compile(r"^\d{4,}$")
-_TMP_RE = re.compile(r"^\.(?P<base>.+)\.tmp-(?P<pid>\d+)-[0-9a-f]+$")
+#: temporaries: ``.<name>.tmp-<pid>-<hex>`` (a file being written), ``.<name>.merge-<pid>-<hex>``
+#: (the consolidated copy of ``merge_as_written``)
+_TMP_RE = re.compile(r"^\.(?P<base>.+)\.(?:tmp|merge)-(?P<pid>\d+)-[0-9a-f]+$")
 _PART_RE = re.compile(r"^(?P<id>\d{4,})\.h5$")
 _STR = h5py.string_dtype("utf-8")
 _EVENT_DTYPE = np.dtype([("time", "f8"), ("state", _STR), ("axis", _STR), ("detail", _STR)])
@@ -297,8 +309,8 @@ def _fsync_dir(path: Path) -> None:
         os.close(fd)
 
 
-def _tmp_path(final: Path) -> Path:
-    return final.parent / f".{final.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
+def _tmp_path(final: Path, kind: str = "tmp") -> Path:
+    return final.parent / f".{final.name}.{kind}-{os.getpid()}-{secrets.token_hex(4)}"
 
 
 def _pid_alive(pid: int) -> bool:
@@ -349,8 +361,11 @@ def _os_error(final: Path, action: str, e: OSError) -> ResultsError:
 
 
 def _write_bytes(path: Path, data: memoryview, durable: bool = True) -> None:
-    """Write ``data`` to the (empty) file ``path`` with plain writes, then fsync (if ``durable``)."""
-    fd = os.open(path, os.O_WRONLY | os.O_TRUNC)
+    """Write ``data`` to the empty file ``path`` with plain writes, then fsync (if ``durable``).
+
+    Not O_TRUNC: on ext4 a truncate-and-rewrite starts the file's writeback at close
+    (``auto_da_alloc``), which made removing the parts folder 6x slower."""
+    fd = os.open(path, os.O_WRONLY)
     try:
         view, done = memoryview(data), 0
         while done < len(view):
@@ -412,11 +427,11 @@ def _atomic_h5(final: Path, *, exclusive: bool = False, in_memory: bool = True,
             yield f
         _atomic_bytes(final, buf.getbuffer(), exclusive=exclusive, durable=durable)
         return
-    tmp = _new_tmp(final)
+    tmp = _tmp_path(final)  # created by HDF5 ("w-"): a truncated file is flushed at close (ext4)
     done = False
     try:
         try:
-            with h5py.File(tmp, "w", libver=_LIBVER) as f:
+            with h5py.File(tmp, "w-", libver=_LIBVER) as f:
                 yield f
             if durable:
                 _fsync_file(tmp)
@@ -478,9 +493,41 @@ def _place(tmp: Path, final: Path, exclusive: bool, durable: bool) -> None:
         else:
             os.unlink(tmp)
     else:
-        os.replace(tmp, final)
+        _replace(tmp, final)
     if durable:
         _fsync_dir(final.parent)
+
+
+def _libc_renameat2():
+    try:
+        import ctypes
+
+        return ctypes.CDLL(None, use_errno=True).renameat2
+    except (ImportError, OSError, AttributeError):  # not Linux, or glibc < 2.28
+        return None
+
+
+_RENAMEAT2 = _libc_renameat2()
+
+
+def _is_file(path: Path) -> bool:
+    try:
+        return stat.S_ISREG(os.lstat(path).st_mode)
+    except OSError:
+        return False
+_AT_FDCWD, _RENAME_EXCHANGE = -100, 2
+
+
+def _replace(tmp: Path, final: Path) -> None:
+    """``os.replace(tmp, final)``; an existing ``final`` is swapped with ``tmp``
+    (Linux ``renameat2(RENAME_EXCHANGE)``, equally atomic) and the old file removed.
+    Renaming over a file makes ext4 write the new one back at once (``auto_da_alloc``):
+    0.15 s of a 700 MB run file's finalize; a swap leaves it to the kernel's writeback."""
+    if _RENAMEAT2 is not None and _is_file(final):
+        if _RENAMEAT2(_AT_FDCWD, os.fsencode(tmp), _AT_FDCWD, os.fsencode(final), _RENAME_EXCHANGE) == 0:
+            os.unlink(tmp)  # the old file (named as a temp: a crash here leaves a stale temp)
+            return
+    os.replace(tmp, final)
 
 
 # --------------------------------------------------------------------------- writing trials
@@ -987,6 +1034,22 @@ class TrialPart(NamedTuple):
     image: bytes
 
 
+class PlacedPart(NamedTuple):
+    """A trial's part file that a worker process wrote into the run's parts folder
+    itself (:func:`place_part`): its bytes need not pass through the writer."""
+
+    trial_id: str
+    status: str
+
+
+def place_part(part: TrialPart, parts: str | os.PathLike, durable: bool = False) -> PlacedPart:
+    """Write ``part`` into the parts folder ``parts`` (atomically, as the writer would);
+    the writer then only links it (:meth:`RunWriter.write_part`)."""
+    tid = _norm_id(part.trial_id)
+    _atomic_bytes(Path(parts) / f"{tid}.h5", part.image, durable=durable)
+    return PlacedPart(tid, part.status)
+
+
 def _raw_bytes(flat: dict, events: np.ndarray) -> int:
     return (1 << 20) + events.nbytes + sum(a.nbytes for a, _ in flat.values())
 
@@ -1017,6 +1080,56 @@ def build_part(rec: TrialRecord, run_name: str, comp: dict) -> TrialPart | None:
     return TrialPart(tid, rec.status, buf.getvalue())
 
 
+class _Merged:
+    """The consolidated file being filled while a run is written (``merge_as_written``):
+    open under a temporary name beside the run file, moved over it by ``place``."""
+
+    def __init__(self, final: Path, tmp: Path, f: h5py.File | None):
+        self.final, self.tmp = final, tmp
+        self.file = f
+        self.trials = f.create_group("trials") if f is not None else None
+        self.ids: set[str] = set()
+
+    @classmethod
+    def open(cls, final: Path) -> "_Merged":
+        tmp = _tmp_path(final, "merge")
+        try:
+            return cls(final, tmp, h5py.File(tmp, "w-", libver=_LIBVER))
+        except OSError:
+            return cls(final, tmp, None)
+
+    @property
+    def failed(self) -> bool:
+        return self.file is None
+
+    def discard(self) -> None:
+        """Stop merging and remove the file (``finalize`` then copies every part)."""
+        if self.file is not None:
+            with suppress(Exception):
+                self.file.close()
+            self.file = self.trials = None
+        with suppress(OSError):
+            os.unlink(self.tmp)
+
+    def place(self, tids: list[str], root: Mapping[str, Any], durable: bool) -> bool:
+        """Move the file over the run file if it holds exactly ``tids``; else remove it
+        and return False."""
+        if self.file is None or self.ids != set(tids):
+            self.discard()
+            return False
+        try:
+            _write_root_attrs(self.file, root)
+            self.file.close()
+            self.file = None
+            if durable:
+                _fsync_file(self.tmp)
+            _place(self.tmp, self.final, exclusive=False, durable=durable)
+        except (OSError, ResultsError):
+            self.discard()
+            return False
+        return True
+
+
 class RunWriter:
     """Writes one run, trial by trial, so that completed trials survive any crash.
 
@@ -1039,6 +1152,9 @@ class RunWriter:
         #: fsync every file and rename (power-cut safe); the sim turns it off (its trials
         #: are regenerable from the seed, and a killed process loses nothing without it)
         self.durable = True
+        #: copy each trial into the consolidated file as it is written (see the module doc)
+        self.merge_as_written = False
+        self._merged: _Merged | None = None
 
     @property
     def compression(self) -> dict:
@@ -1197,24 +1313,51 @@ class RunWriter:
                 os.unlink(tmp)
             raise
         if part is not None:
-            _atomic_bytes(path, part.image, durable=self.durable, tmp=tmp)
+            self._yielding_space(lambda first: _atomic_bytes(path, part.image, durable=self.durable,
+                                                             tmp=tmp if first else None))
             self._linked(part.trial_id, part.status)
+            self._merge(part.trial_id)
             return
         os.unlink(tmp)
         tid, flat, events = _prepare(rec)  # too large to build in memory: HDF5 writes the file
-        _ensure_room(path, _raw_bytes(flat, events), "write results", "nothing of this trial was written")
-        with _atomic_h5(path, in_memory=False, durable=self.durable) as f:
-            _fill_part(f, rec, tid, flat, events, self.path.name, self._comp)
-        self._linked(tid, rec.status)
 
-    def write_part(self, part: TrialPart) -> None:
-        """Store a trial built by :func:`build_part` (e.g. in a worker process)."""
+        def write_h5(first: bool) -> None:
+            _ensure_room(path, _raw_bytes(flat, events), "write results",
+                         "nothing of this trial was written")
+            with _atomic_h5(path, in_memory=False, durable=self.durable) as f:
+                _fill_part(f, rec, tid, flat, events, self.path.name, self._comp)
+
+        self._yielding_space(write_h5)
+        self._linked(tid, rec.status)
+        self._merge(tid)
+
+    def write_part(self, part: TrialPart | PlacedPart) -> None:
+        """Store a trial built by :func:`build_part` (e.g. in a worker process), or link
+        one a worker has placed in :attr:`parts` already (:func:`place_part`)."""
         self._check_open()
         tid = _norm_id(part.trial_id)
         if part.status not in STATUSES:
             raise ValueError(f"trial {tid}: status {part.status!r} is not one of {', '.join(STATUSES)}")
-        _atomic_bytes(self.parts / f"{tid}.h5", part.image, durable=self.durable)
+        path = self.parts / f"{tid}.h5"
+        if isinstance(part, PlacedPart):
+            if not path.is_file():
+                raise ResultsNotFoundError(f"{path}: part file of trial {tid} was not placed")
+        else:
+            self._yielding_space(lambda first: _atomic_bytes(path, part.image, durable=self.durable))
         self._linked(tid, part.status)
+        self._merge(tid)
+
+    def _yielding_space(self, write: Callable[[bool], None]) -> None:
+        """``write(first)`` a part file; should it fail while the merged copy holds disk
+        space, drop the copy (``finalize`` then copies every part) and write once more:
+        the record comes first."""
+        try:
+            write(True)
+        except ResultsError:
+            if self._merged is None or self._merged.failed:
+                raise
+            self._merged.discard()
+            write(False)
 
     def _linked(self, tid: str, status: str) -> None:
         """Record a trial whose part is on disk; rewrite the index (its links) when due.
@@ -1222,9 +1365,11 @@ class RunWriter:
         The index is rewritten whole (atomically), and each rewrite costs in
         proportion to the run's trials, so a rewrite per trial would make a long
         sweep quadratic (168 trials: 3.2 s of the 12 s).  It is rewritten when the
-        unlinked trials reach 1/INDEX_BATCH of the linked ones, when INDEX_SECONDS
-        have passed (every trial of a rig run), and at close.  A part not yet linked
-        is whole on disk: ``resume`` adopts it, so nothing is lost in a crash.
+        unlinked trials reach 1/INDEX_BATCH of the linked ones (on a ``durable``
+        writer; in the sim, as many as the linked ones), when INDEX_SECONDS have
+        passed on a ``durable`` writer (every trial of a rig run), and at close.
+        A part not yet linked is whole on disk: ``resume`` adopts it, so nothing is
+        lost in a crash.
         """
         new = tid not in self._trials
         self._trials[tid] = status
@@ -1232,8 +1377,9 @@ class RunWriter:
             return
         self._unlinked += 1
         linked = len(self._trials) - self._unlinked
-        if (self._unlinked * INDEX_BATCH >= linked
-                or time.monotonic() - self._index_time >= INDEX_SECONDS):
+        batch = INDEX_BATCH if self.durable else 1  # the sim: rewritten as its trials double
+        if (self._unlinked * batch >= linked
+                or (self.durable and time.monotonic() - self._index_time >= INDEX_SECONDS)):
             self._write_index()
 
     def finalize(self) -> Path:
@@ -1241,19 +1387,14 @@ class RunWriter:
         if self._finalized:
             return self.path
         self._check_open()
-        self._check_space()  # HDF5 writes it (never the whole run in memory): room checked first
-        with _atomic_h5(self.path, in_memory=False, durable=self.durable) as out:
-            _write_root_attrs(out, self._root)
-            dest = out.create_group("trials")
-            for tid in self.trial_ids():
-                part = self.parts / f"{tid}.h5"
-                src = _open_h5(part)
-                try:
-                    src.copy(src[f"trials/{tid}"], dest, name=tid)
-                except (OSError, KeyError) as e:
-                    raise ResultsError(f"{part}: cannot copy /trials/{tid}: {_one_line(e)}") from None
-                finally:
-                    src.close()
+        merged, self._merged = self._merged, None
+        if merged is None or not merged.place(self.trial_ids(), self._root, self.durable):
+            self._check_space()  # HDF5 writes it (never the whole run in memory): room checked first
+            with _atomic_h5(self.path, in_memory=False, durable=self.durable) as out:
+                _write_root_attrs(out, self._root)
+                dest = out.create_group("trials")
+                for tid in self.trial_ids():
+                    self._copy_part(tid, dest)
         self._finalized = True
         shutil.rmtree(self.parts, ignore_errors=True)
         self.close()
@@ -1264,6 +1405,9 @@ class RunWriter:
         if self._unlinked and not self._finalized and not self._closed:
             with suppress(OSError, ResultsError):  # else resume adopts the parts
                 self._write_index()
+        if self._merged is not None:
+            self._merged.discard()
+            self._merged = None
         if self._lock_fd is not None:
             with suppress(OSError):
                 os.close(self._lock_fd)
@@ -1311,6 +1455,37 @@ class RunWriter:
             except OSError:  # pragma: no cover - filesystem without locks
                 pass
         self._lock_fd = fd
+
+    def _copy_part(self, tid: str, dest: h5py.Group) -> None:
+        """Copy trial ``tid``'s group from its part file into ``dest`` (raw chunks)."""
+        part = self.parts / f"{tid}.h5"
+        src = _open_h5(part)
+        try:
+            src.copy(src[f"trials/{tid}"], dest, name=tid)
+        except (OSError, KeyError) as e:
+            raise ResultsError(f"{part}: cannot copy /trials/{tid}: {_one_line(e)}") from None
+        finally:
+            src.close()
+
+    def _merge(self, tid: str) -> None:
+        """With ``merge_as_written``: copy the trial just placed into the consolidated
+        file; on any trouble give up merging (``finalize`` then copies every part)."""
+        if not self.merge_as_written:
+            return
+        if self._merged is None:
+            self._merged = _Merged.open(self.path)
+        if self._merged.failed:
+            return
+        needed = (1 << 20) + (self.parts / f"{tid}.h5").stat().st_size
+        try:
+            if tid in self._merged.ids:  # a replaced trial: its old group would stay as dead space
+                raise ResultsError(f"trial {tid} replaced")
+            _ensure_room(self._merged.tmp, needed, "merge", "")
+            self._copy_part(tid, self._merged.trials)
+        except (ResultsError, OSError):
+            self._merged.discard()
+            return
+        self._merged.ids.add(tid)
 
     def _check_space(self) -> int:
         """Bytes the consolidated file needs (about the parts' total); refused before
