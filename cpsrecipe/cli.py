@@ -80,7 +80,9 @@ def check(recipes: List[Path] = typer.Argument(..., help="recipe files"),
             continue
         if preflight:
             from .runtime.preflight import preflight as run_preflight
+            from .runtime.process import settle_for_run
 
+            settle_for_run()
             report = run_preflight(trials, recipe_path=path)
             if report.violations:
                 problems.append("\n".join(report.violations))
@@ -184,20 +186,21 @@ def run(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml
     """Run a recipe's trials on a backend; results go to results/<recipe>-<UTC time>.h5."""
     if output is not None and resume is not None:
         raise InputError("give either -o or --resume, not both", key="-o")
-    if output is not None:  # before importing the runtime: a bad -o fails fast
+    if output is not None and output.suffix != ".h5":
         from .errors import Location
-        from .loading import check_output
 
-        if output.suffix != ".h5":
-            raise InputError("the results file must end in .h5", key="-o",
-                             location=Location(str(output)))
-        check_output(output, folder_must_exist=False)
+        raise InputError("the results file must end in .h5", key="-o",
+                         location=Location(str(output)))
     pool = None
     if backend == "sim" and (workers > 1 or scheduler is not None):
         from .runtime.parallel import make_pool
 
-        pool = make_pool(workers, scheduler)  # the workers start up while we compile
+        pool = make_pool(workers, scheduler)  # first: the workers start up while we compile
     try:
+        if output is not None:  # before the recipe and the runtime: a bad -o fails fast
+            from .loading import check_output
+
+            check_output(output, folder_must_exist=False)
         _run(source, backend, device, trials, set_, output, seed, resume, workers, scheduler,
              log, pool)
     except BaseException:
@@ -208,6 +211,7 @@ def run(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml
 
 def _run(source, backend, device, trials, set_, output, seed, resume, workers, scheduler, log,
          pool) -> None:
+    from .runtime.process import settle_for_run
     from .runtime.progress import run_with_progress
     from .runtime.runner import run_source
 
@@ -227,6 +231,7 @@ def _run(source, backend, device, trials, set_, output, seed, resume, workers, s
         control_dir = (output or resume or Path("results") / "x").parent
         preflight(src.rig, device, control_dir)  # no results file before the rig can run
         options = {"backend_options": {"control_dir": control_dir, "report": _err}}
+    settle_for_run()
     report = run_with_progress(src, backend=backend, device=device or backend, seed=seed,
                                output=output, resume=resume, select=selection, workers=workers,
                                scheduler=scheduler, log=log, pool=pool, **options)

@@ -88,7 +88,12 @@ def tasks_for(trials: Iterable[Trial], rig: Rig, rig_dir: Path, seed: int,
 
 def warm() -> None:
     """A worker's first task, so that the fork server starts (and imports
-    ``sim.warm``, about 1 s) while the caller is still compiling the recipe."""
+    ``sim.warm``, about 1 s) while the caller is still compiling the recipe; then
+    numba's compiler initialises itself, at its first call of a compiled function
+    (0.26 s: here, in the workers at once, rather than in the fork server first)."""
+    from .kernel import linear_map
+
+    linear_map(0.0, 0.0, 1.0, 0.0, 1.0)
 
 
 #: imported once by the fork server the local workers are forked from

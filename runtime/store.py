@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import difflib
 import errno
+import functools
 import io
 import json
 import os
@@ -59,6 +60,8 @@ from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, NamedTuple
 
 import h5py
+from h5py import filters, h5a, h5d, h5g, h5p, h5s, h5t
+from h5py._hl.base import array_for_new_object  # h5py's conversion of a value to store
 import hdf5plugin  # registers the Blosc filter (and others) with HDF5 for reading and writing
 import numpy as np
 
@@ -682,32 +685,97 @@ def _h5_filter(comp: dict) -> dict:
     return comp
 
 
-def _create_dataset(group: h5py.Group, name: str, arr: np.ndarray, attrs: Mapping[str, Any], comp: dict) -> None:
+# Writing goes through h5py's low-level API (h5a/h5d/h5g): its high-level calls
+# check for and replace existing attributes and rebuild a dataset's property list
+# each time, and were 40 % of building a trial's part (28 -> 21 ms per trial of
+# passive-pitch-validation).  Every object written here is new.
+_SCALAR_SPACE = h5s.create(h5s.SCALAR)
+
+
+_TYPES: dict[tuple, tuple[h5t.TypeID, h5t.TypeID]] = {}
+
+
+def _h5_types(dtype: np.dtype) -> tuple[h5t.TypeID, h5t.TypeID]:
+    """(file type, memory type) of ``dtype``, as h5py makes them.  Cached by what
+    h5py reads from a dtype (numpy's == ignores the string metadata; compound
+    types, the events, are not cached)."""
+    if dtype.names is not None:
+        return h5t.py_create(dtype, logical=True), h5t.py_create(dtype)
+    key = (dtype.str, h5py.check_string_dtype(dtype), h5py.check_vlen_dtype(dtype))
+    types = _TYPES.get(key)
+    if types is None:
+        types = _TYPES[key] = (h5t.py_create(dtype, logical=True), h5t.py_create(dtype))
+    return types
+
+
+def _put_attrs(oid: Any, attrs: Mapping[str, Any]) -> None:
+    """Create the attributes ``attrs`` on the new object ``oid`` (values as made by
+    :func:`_attr_for_group` / :func:`_attr_for_dataset`; converted as h5py does)."""
+    for name, value in attrs.items():
+        data = array_for_new_object(value)
+        file_type, memory_type = _h5_types(data.dtype)
+        space = _SCALAR_SPACE if data.shape == () else h5s.create_simple(data.shape)
+        attr = h5a.create(oid, name.encode("utf-8"), file_type, space)
+        try:
+            attr.write(data, mtype=memory_type)
+        finally:
+            attr.close()
+
+
+@functools.lru_cache(maxsize=64)
+def _dcpl(chunks: tuple[int, ...], maxshape: tuple, comp_json: str) -> h5p.PropDCID:
+    """The dataset creation property list (chunks, compression, fletcher32) shared by
+    the datasets of one chunk shape.  (h5py reads the type only for scale-offset,
+    not used here; HDF5 gives the filters the dataset's own type at creation.)"""
+    f = _h5_filter(json.loads(comp_json))
+    return filters.fill_dcpl(h5p.create(h5p.DATASET_CREATE), chunks, np.dtype("u1"), chunks,
+                             f.get("compression"), f.get("compression_opts"), f.get("shuffle"),
+                             True, maxshape, None, None, False)
+
+
+def _create_dataset(gid: Any, name: str, arr: np.ndarray, attrs: Mapping[str, Any], comp: dict) -> None:
+    """A chunked, compressed, fletcher32-checksummed dataset ``name`` in group ``gid``."""
     chunks, maxshape = _chunks(arr.shape, arr.dtype.itemsize)
-    ds = group.create_dataset(
-        name, data=arr, chunks=chunks, maxshape=maxshape, fletcher32=True, **_h5_filter(comp)
-    )
-    for k, v in attrs.items():
-        ds.attrs[k] = _attr_for_dataset(v)
+    dcpl = _dcpl(chunks, maxshape, json.dumps(comp, sort_keys=True))
+    space = h5s.create_simple(arr.shape, tuple(h5s.UNLIMITED if m is None else m for m in maxshape))
+    ds = h5d.create(gid, name.encode("utf-8"), _h5_types(arr.dtype)[0], space, dcpl=dcpl)
+    try:
+        if arr.size:
+            ds.write(h5s.ALL, h5s.ALL, np.ascontiguousarray(arr))
+        _put_attrs(ds, {k: _attr_for_dataset(v) for k, v in attrs.items()})
+    finally:
+        ds.close()
 
 
-def _fill_trial(g: h5py.Group, rec: TrialRecord, flat: dict, events: np.ndarray, comp: dict) -> None:
-    g.attrs["status"] = rec.status
-    g.attrs["exit_reason"] = rec.exit_reason
-    g.attrs["repeat"] = int(rec.repeat)
-    g.attrs["params"] = _to_json(rec.params)
-    for k, v in rec.attrs.items():
-        g.attrs[k] = _attr_for_group(v)
+def _trial_attrs(rec: TrialRecord) -> dict[str, Any]:
+    attrs: dict[str, Any] = {"status": rec.status, "exit_reason": rec.exit_reason,
+                             "repeat": int(rec.repeat), "params": _to_json(rec.params)}
+    attrs.update((k, _attr_for_group(v)) for k, v in rec.attrs.items())
     for k, v in rec.params.items():
         s = _scalar(v)
         if s is None or k in RESERVED_TRIAL_ATTRS or k in rec.attrs or not k:
             continue  # non-scalar or shadowed: kept in the params JSON only
-        g.attrs[k] = s
+        attrs[k] = s
+    return attrs
+
+
+def _fill_trial(g: h5py.Group, rec: TrialRecord, flat: dict, events: np.ndarray, comp: dict) -> None:
+    _put_attrs(g.id, _trial_attrs(rec))
+    groups = {"": g.id}
+
+    def group(path: str) -> Any:  # the (new) group at ``path`` below g
+        gid = groups.get(path)
+        if gid is None:
+            parent, _, leaf = path.rpartition("/")
+            gid = groups[path] = h5g.create(group(parent), leaf.encode("utf-8"))
+        return gid
+
     for name in sorted(flat):
         arr, attrs = flat[name]
-        _create_dataset(g, name, arr, attrs, comp)
+        parent, _, leaf = name.rpartition("/")
+        _create_dataset(group(parent), leaf, arr, attrs, comp)
     _create_dataset(
-        g,
+        g.id,
         "events",
         events,
         {"units": "s", "columns": list(EVENT_FIELDS), "description": "supervisor events; units apply to 'time'"},
@@ -998,8 +1066,8 @@ def verify(path: str | os.PathLike) -> dict[str, Any]:
 
 
 def _write_root_attrs(f: h5py.File, attrs: Mapping[str, Any]) -> None:
-    for k, v in attrs.items():
-        f.attrs[k] = _attr_for_group(v)
+    """The root attrs of a new file."""
+    _put_attrs(f.id, {k: _attr_for_group(v) for k, v in attrs.items()})
 
 
 def _inspect_part(part: Path, tid: str) -> str:
@@ -1054,13 +1122,14 @@ def _raw_bytes(flat: dict, events: np.ndarray) -> int:
     return (1 << 20) + events.nbytes + sum(a.nbytes for a, _ in flat.values())
 
 
+def _part_attrs(tid: str, run_name: str) -> dict[str, Any]:
+    return {"format": PART_FORMAT, "format_version": FORMAT_VERSION, "trial_id": tid,
+            "run": run_name, "written": _now()}
+
+
 def _fill_part(f: h5py.File, rec: TrialRecord, tid: str, flat: dict, events: np.ndarray,
                run_name: str, comp: dict) -> None:
-    f.attrs["format"] = PART_FORMAT
-    f.attrs["format_version"] = FORMAT_VERSION
-    f.attrs["trial_id"] = tid
-    f.attrs["run"] = run_name
-    f.attrs["written"] = _now()
+    _put_attrs(f.id, _part_attrs(tid, run_name))
     _fill_trial(f.create_group(f"trials/{tid}"), rec, flat, events, comp)
 
 
@@ -1513,11 +1582,7 @@ class RunWriter:
         try:
             for tid in tids:
                 with _atomic_h5(self.parts / f"{tid}.h5", durable=self.durable) as f:
-                    f.attrs["format"] = PART_FORMAT
-                    f.attrs["format_version"] = FORMAT_VERSION
-                    f.attrs["trial_id"] = tid
-                    f.attrs["run"] = self.path.name
-                    f.attrs["written"] = _now()
+                    _put_attrs(f.id, _part_attrs(tid, self.path.name))
                     try:
                         src.copy(src[f"trials/{tid}"], f.require_group("trials"), name=tid)
                     except (OSError, KeyError) as e:

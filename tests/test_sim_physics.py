@@ -273,3 +273,25 @@ def test_run_trials_results_contract(tmp_path):
             assert "RUNNING" in states and "SAVE" in states
             ev = f["trials"][got["id"]]["events"]      # read_trial returns it decoded
             assert text(ev.attrs["units"]) == "s" and len(ev) == len(got["events"])
+
+
+@pytest.mark.parametrize("w_dt, z", [(0.01, 0.7), (0.19, 1.0), (1.3, 0.3), (7.0, 2.0), (60.0, 0.05)])
+def test_servo_discretisation_matches_scipy_expm(w_dt, z):
+    """The plant's own exp(M) (no scipy.linalg at start-up) against scipy's, over servo
+    bandwidth x step from far below to far above the rig's (2 pi 30 Hz x 1 ms = 0.19),
+    critically damped and stiff cases included; and it is a zero-order hold: the input
+    column integrates the state matrix's exponential."""
+    from scipy.linalg import expm as scipy_expm
+
+    from cpsrecipe.runtime.sim.plant import expm
+
+    A = np.array([[0.0, 1.0], [-w_dt * w_dt, -2 * z * w_dt]])
+    M = np.zeros((3, 3))
+    M[:2, :2], M[:2, 2] = A, [0.0, w_dt * w_dt]
+    E = expm(M)
+    ref = scipy_expm(M)
+    assert np.allclose(E, ref, rtol=1e-12, atol=1e-14), (E, ref)
+    assert np.array_equal(E[2], [0.0, 0.0, 1.0])
+    # zero-order hold: gamma = int_0^dt e^(A s) ds B, so A gamma = (phi - I) B
+    phi, gamma, B = E[:2, :2], E[:2, 2], M[:2, 2]
+    assert np.allclose(A @ gamma, (phi - np.eye(2)) @ B, rtol=1e-10, atol=1e-13)

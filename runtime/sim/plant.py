@@ -29,7 +29,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
-from scipy.linalg import expm
 
 from ...rig import AXES, Rig
 
@@ -55,6 +54,25 @@ class PlantParams:
     range_volts: float
     lsb: float             # volts per ADC code
     n_sub: int             # sensor samples per control step
+
+
+def expm(M: np.ndarray) -> np.ndarray:
+    """exp(M) of a small matrix: its Taylor series, scaled by 2^-s to a norm of at
+    most 1/2 and squared back s times (Moler & Van Loan 2003, method 3; 20 terms of a
+    norm-1/2 series leave 1e-26).  For the servos' 3 x 3 zero-order-hold matrices:
+    scipy.linalg.expm gives the same to 1e-15 (tests/test_sim_physics.py) but
+    importing scipy.linalg is 0.13 s of every run's start."""
+    norm = float(np.abs(M).sum(axis=0).max()) if M.size else 0.0
+    s = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
+    A = M / 2.0 ** s
+    E = np.eye(M.shape[0])
+    term = np.eye(M.shape[0])
+    for k in range(1, 21):
+        term = term @ A / k
+        E = E + term
+    for _ in range(s):
+        E = E @ E
+    return E
 
 
 def plant_params(rig: Rig, calib: np.ndarray) -> PlantParams:
