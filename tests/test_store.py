@@ -100,7 +100,7 @@ def assert_same_reads(a: dict, b: dict) -> None:
 
 
 def temp_files(folder: Path) -> list[Path]:
-    return [p for p in folder.rglob(".*") if ".tmp-" in p.name]
+    return [p for p in folder.rglob(".*") if ".tmp-" in p.name or ".merge-" in p.name]
 
 
 def sha(path: Path) -> str:
@@ -810,3 +810,119 @@ def test_workers_part_images_equal_the_writers_own(tmp_path):
         for name in ta["datasets"]:
             np.testing.assert_array_equal(ta["datasets"][name], tb["datasets"][name])
         assert ta["dataset_attrs"] == tb["dataset_attrs"] and ta["events"] == tb["events"]
+
+
+# --------------------------------------------------------------------------- merge as written (the sim)
+
+
+def merging_run(path: Path, **kw) -> RunWriter:
+    w = new_run(path, durable=False, **kw)
+    w.merge_as_written = True
+    return w
+
+
+def count_copies(monkeypatch) -> list[str]:
+    """The trials RunWriter copies from their parts into a consolidated file, in order."""
+    copied: list[str] = []
+    original = RunWriter._copy_part
+
+    def spy(self, tid, dest):
+        copied.append(tid)
+        return original(self, tid, dest)
+
+    monkeypatch.setattr(RunWriter, "_copy_part", spy)
+    return copied
+
+
+def test_merge_as_written_gives_the_file_the_copy_at_the_end_gives(tmp_path, monkeypatch):
+    """The sim consolidates each trial as it is written; finalize then only moves the file
+    in (no copy at the end), and the file reads exactly as the usual consolidation's."""
+    with new_run(tmp_path / "a.h5", durable=False) as a:
+        for i in range(4):
+            a.write_trial(sw.make_record(f"{i:04d}", N_SAMPLES))
+    copied = count_copies(monkeypatch)
+    b = merging_run(tmp_path / "b.h5")
+    for i in range(4):
+        b.write_trial(sw.make_record(f"{i:04d}", N_SAMPLES))
+    assert copied == ["0000", "0001", "0002", "0003"]
+    assert len([p for p in tmp_path.iterdir() if ".merge-" in p.name]) == 1
+    assert summarize(tmp_path / "b.h5")["form"] == "linked"  # until finalize, the parts are the record
+    b.finalize()
+    assert copied == ["0000", "0001", "0002", "0003"]  # nothing copied again
+    assert summarize(tmp_path / "b.h5")["form"] == "consolidated"
+    assert not parts_dir(tmp_path / "b.h5").exists() and temp_files(tmp_path) == []
+    assert_same_reads(read_all(tmp_path / "a.h5"), read_all(tmp_path / "b.h5"))
+    assert verify(tmp_path / "b.h5")["trials"]
+
+
+def test_merge_as_written_with_a_replaced_trial_copies_at_the_end(tmp_path, monkeypatch):
+    """A trial written twice (a faulted one re-run) would leave its first copy as dead
+    space in the merged file: that file is dropped and finalize copies every part."""
+    path = tmp_path / "run.h5"
+    w = merging_run(path)
+    w.write_trial(sw.make_record("0000", N_SAMPLES))
+    w.write_trial(sw.make_record("0001", N_SAMPLES, status="faulted"))
+    rerun = sw.make_record("0001", N_SAMPLES + 7)
+    w.write_trial(rerun)
+    assert [p for p in tmp_path.iterdir() if ".merge-" in p.name] == []
+    copied = count_copies(monkeypatch)
+    w.finalize()
+    assert copied == ["0000", "0001"]
+    got = read_all(path)
+    assert_matches_record(got["0001"], rerun)
+    assert temp_files(tmp_path) == []
+
+
+def test_merge_copy_left_by_a_killed_writer_is_removed_on_resume(tmp_path):
+    path = tmp_path / "run.h5"
+    code = (f"import os, sys; sys.path.insert(0, {str(HELPER.parent)!r}); import store_writer as sw\n"
+            "from cpsrecipe.runtime.store import RunWriter\n"
+            f"w = RunWriter.create({str(path)!r}, sw.make_root_attrs(), durable=False)\n"
+            "w.merge_as_written = True\n"
+            f"for tid in ('0000', '0001'): w.write_trial(sw.make_record(tid, {N_SAMPLES}))\n"
+            "os._exit(0)  # killed: no close, no finalize\n")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+    assert len([p for p in tmp_path.iterdir() if ".merge-" in p.name]) == 1
+    w = RunWriter.resume(path, durable=False)
+    assert temp_files(tmp_path) == []
+    assert w.completed_ids() == {"0000", "0001"}
+    w.finalize()
+    for tid, got in read_all(path).items():
+        assert_matches_record(got, sw.make_record(tid, N_SAMPLES))
+
+
+def test_a_part_placed_by_a_worker_is_linked_not_rewritten(tmp_path):
+    from cpsrecipe.runtime.store import PlacedPart, build_part, place_part
+
+    path = tmp_path / "run.h5"
+    rec = sw.make_record("0002", N_SAMPLES)
+    w = merging_run(path, compression="blosc-lz4", compression_opts=5)
+    placed = place_part(build_part(rec, path.name, w.compression), w.parts)
+    assert placed == PlacedPart("0002", "complete")
+    stamp = (w.parts / "0002.h5").stat().st_mtime_ns
+    w.write_part(placed)
+    assert (w.parts / "0002.h5").stat().st_mtime_ns == stamp
+    with pytest.raises(ResultsNotFoundError, match="0003.h5: part file of trial 0003 was not placed"):
+        w.write_part(PlacedPart("0003", "complete"))
+    w.finalize()
+    assert_matches_record(read_all(path)["0002"], rec)
+
+
+@pytest.mark.parametrize("exchange", [True, False])
+def test_finalize_replaces_the_index_atomically_with_or_without_renameat2(tmp_path, monkeypatch, exchange):
+    """The consolidated file takes the index's place by a swap (renameat2 RENAME_EXCHANGE,
+    Linux) or os.replace; either way the old index is gone and no temporary is left."""
+    import cpsrecipe.runtime.store as store
+
+    if exchange and store._RENAMEAT2 is None:
+        pytest.skip("no renameat2 here")
+    if not exchange:
+        monkeypatch.setattr(store, "_RENAMEAT2", None)
+    path = tmp_path / "run.h5"
+    w = new_run(path)
+    w.write_trial(sw.make_record("0000", N_SAMPLES))
+    index_inode = path.stat().st_ino
+    w.finalize()
+    assert path.stat().st_ino != index_inode
+    assert summarize(path)["form"] == "consolidated"
+    assert sorted(os.listdir(tmp_path)) == ["run.h5"]
