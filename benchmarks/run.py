@@ -39,7 +39,9 @@ PAPER = ["active-pitch-validation", "passive-pitch-validation", "eh-baseline", "
 
 
 def timed(cmd: list[str], cwd: Path = ROOT) -> tuple[float, int, subprocess.CompletedProcess]:
-    """Wall seconds and peak RSS (kB) of a child process."""
+    """Wall seconds and peak RSS (kB) of a child process.  The page cache is written back
+    first (``sync``, untimed), so that no run pays for the previous one's writeback."""
+    os.sync()
     start = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     _, status, usage = os.wait4(proc.pid, 0)
@@ -142,15 +144,18 @@ print(5 * raw / 1e6, dt, fin)
     return {"raw_mb": mb, "write_mb_per_s": mb / dt, "finalize_s": fin}
 
 
-PARALLEL_SWEEP = ["--set", "sweep.repeats=12"]   # passive-pitch-validation x 4: 168 trials
+#: passive-pitch-validation x 4 (168 trials, 5.9 h of rig time) and x 8 (336, 11.9 h)
+PARALLEL_SWEEPS = (("sweep168", ["--set", "sweep.repeats=12"]),
+                   ("sweep336", ["--set", "sweep.repeats=24"]), ("recipe42", []))
 
 
 def bench_parallel(tmp: Path) -> dict:
-    """A design-space sweep (168 trials, 5.9 h of rig time), serial vs ``--workers 2``, on
-    both cores; and the 42-trial recipe, where worker start-up (~1.5 s) weighs more."""
+    """Design-space sweeps, serial vs ``--workers 2``, on both cores, end to end (start-up,
+    compile, the trials, the consolidated file); and the 42-trial recipe itself, where
+    the ~1.2 s of start-up before the first trial weighs most."""
     recipe = "passive-pitch-validation"
     out = {"target_speedup": 1.8}
-    for label, extra in (("sweep168", PARALLEL_SWEEP), ("recipe42", [])):
+    for label, extra in PARALLEL_SWEEPS:
         serial = bench_recipe(recipe, tmp, extra, one_core=False)
         two = bench_recipe(recipe, tmp, [*extra, "--workers", "2"], one_core=False)
         out[label] = {"serial_s": serial["wall_seconds"], "workers2_s": two["wall_seconds"],

@@ -60,7 +60,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping, NamedTuple
 
 import h5py
-from h5py import filters, h5a, h5d, h5g, h5p, h5s, h5t
+from h5py import filters, h5a, h5d, h5f, h5g, h5o, h5p, h5s, h5t
 from h5py._hl.base import array_for_new_object  # h5py's conversion of a value to store
 import hdf5plugin  # registers the Blosc filter (and others) with HDF5 for reading and writing
 import numpy as np
@@ -1526,11 +1526,17 @@ class RunWriter:
         self._lock_fd = fd
 
     def _copy_part(self, tid: str, dest: h5py.Group) -> None:
-        """Copy trial ``tid``'s group from its part file into ``dest`` (raw chunks)."""
+        """Copy trial ``tid``'s group from its part file into ``dest`` (raw chunks; HDF5's
+        own H5Ocopy, low-level: h5py's File objects were a fifth of the merge's cost)."""
         part = self.parts / f"{tid}.h5"
-        src = _open_h5(part)
         try:
-            src.copy(src[f"trials/{tid}"], dest, name=tid)
+            src = h5f.open(os.fsencode(part), h5f.ACC_RDONLY)
+        except FileNotFoundError:
+            raise ResultsNotFoundError(f"{part}: part file of trial {tid} is missing") from None
+        except OSError as e:
+            raise _read_error(part, e) from None
+        try:
+            h5o.copy(src, f"trials/{tid}".encode(), dest.id, tid.encode())
         except (OSError, KeyError) as e:
             raise ResultsError(f"{part}: cannot copy /trials/{tid}: {_one_line(e)}") from None
         finally:
