@@ -11,7 +11,8 @@ import and cache-loading costs are counted where a user would pay them):
   pinned to one core with ``taskset``;
 - the whole paper campaign end to end, and its peak memory;
 - HDF5 write rate of the results store;
-- parallel speed-up of ``--workers 2`` on a 168-trial sweep and on one recipe;
+- parallel speed-up of ``--workers 2`` on 168- and 336-trial sweeps and on one recipe
+  (best of three, alternating serial and parallel);
 - loop timing of the emulated daq path (when the daq backend is installed).
 
 Targets (issue 6) are printed beside the figures.  Not a test: timing depends
@@ -144,6 +145,8 @@ print(5 * raw / 1e6, dt, fin)
     return {"raw_mb": mb, "write_mb_per_s": mb / dt, "finalize_s": fin}
 
 
+#: each parallel figure is the best of this many runs (its spread, +-5 % here, is recorded)
+PARALLEL_REPEATS = 3
 #: passive-pitch-validation x 4 (168 trials, 5.9 h of rig time) and x 8 (336, 11.9 h)
 PARALLEL_SWEEPS = (("sweep168", ["--set", "sweep.repeats=12"]),
                    ("sweep336", ["--set", "sweep.repeats=24"]), ("recipe42", []))
@@ -154,13 +157,18 @@ def bench_parallel(tmp: Path) -> dict:
     compile, the trials, the consolidated file); and the 42-trial recipe itself, where
     the ~1.2 s of start-up before the first trial weighs most."""
     recipe = "passive-pitch-validation"
-    out = {"target_speedup": 1.8}
+    out = {"target_speedup": 1.8, "repeats": PARALLEL_REPEATS}
     for label, extra in PARALLEL_SWEEPS:
-        serial = bench_recipe(recipe, tmp, extra, one_core=False)
-        two = bench_recipe(recipe, tmp, [*extra, "--workers", "2"], one_core=False)
-        out[label] = {"serial_s": serial["wall_seconds"], "workers2_s": two["wall_seconds"],
-                      "speedup": serial["wall_seconds"] / two["wall_seconds"],
-                      "peak_rss_mb": two["peak_rss_mb"]}
+        serial, two = [], []
+        for _ in range(PARALLEL_REPEATS):  # alternating, so that drift hits both alike
+            serial.append(bench_recipe(recipe, tmp, extra, one_core=False))
+            two.append(bench_recipe(recipe, tmp, [*extra, "--workers", "2"], one_core=False))
+        s = min(r["wall_seconds"] for r in serial)
+        t = min(r["wall_seconds"] for r in two)
+        out[label] = {"serial_s": s, "workers2_s": t, "speedup": s / t,
+                      "serial_runs_s": [r["wall_seconds"] for r in serial],
+                      "workers2_runs_s": [r["wall_seconds"] for r in two],
+                      "peak_rss_mb": max(r["peak_rss_mb"] for r in two)}
     return out
 
 
@@ -218,7 +226,9 @@ def main() -> None:
     for label, p in results["parallel"].items():
         if isinstance(p, dict):
             print(f"parallel    {label}: serial {p['serial_s']:.1f} s, --workers 2 {p['workers2_s']:.1f} s "
-                  f"= {p['speedup']:.2f}x (target >= 1.8), peak {p['peak_rss_mb']:.0f} MB")
+                  f"= {p['speedup']:.2f}x (target >= 1.8; best of {results['parallel']['repeats']}: "
+                  f"{'/'.join(f'{x:.1f}' for x in p['serial_runs_s'])} and "
+                  f"{'/'.join(f'{x:.1f}' for x in p['workers2_runs_s'])} s), peak {p['peak_rss_mb']:.0f} MB")
     print(f"daq         {results['daq_emulated']}")
     print(f"wrote {args.output}")
 

@@ -26,6 +26,9 @@ def _cache_dir() -> str:
 
 
 if not _os.environ.get("NUMBA_CACHE_DIR"):
-    import numba as _numba
+    import sys as _sys
 
-    _numba.config.CACHE_DIR = _cache_dir()
+    if "numba" in _sys.modules:  # imported already: its config is read
+        _sys.modules["numba"].config.CACHE_DIR = _cache_dir()
+    else:  # numba reads it when imported (0.24 s: not here, many commands never need it);
+        _os.environ["NUMBA_CACHE_DIR"] = _cache_dir()  # the workers inherit it

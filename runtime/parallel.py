@@ -22,6 +22,7 @@ from typing import Callable, Iterable, Iterator, Optional
 
 from ..rig import Rig
 from ..trials import Trial
+from . import forkserver
 from .store import PlacedPart, ResultsError, TrialPart, TrialRecord, build_part, place_part
 from .supervisor import Run, RunStopped, TrialOutcome, supervise
 
@@ -87,33 +88,19 @@ def tasks_for(trials: Iterable[Trial], rig: Rig, rig_dir: Path, seed: int,
 
 
 def warm() -> None:
-    """A worker's first task, so that the fork server starts (and imports
-    ``sim.warm``, about 1 s) while the caller is still compiling the recipe; then
-    numba's compiler initialises itself, at its first call of a compiled function
-    (0.26 s: here, in the workers at once, rather than in the fork server first)."""
-    from .kernel import linear_map
-
-    linear_map(0.0, 0.0, 1.0, 0.0, 1.0)
-
-
-#: imported once by the fork server the local workers are forked from
-PRELOAD = ["cpsrecipe.runtime.sim.warm"]
+    """A worker's first task: it makes the pool start its fork server (which imports
+    ``sim.warm``, about 1 s) and fork the workers while the caller compiles the recipe."""
 
 
 class _LocalPool:
     """Process pool with the submit/wait shape shared with Dask."""
 
     def __init__(self, workers: int):
-        import multiprocessing
-
-        # fork would copy numba's and HDF5's state mid-use; a fork server is a clean
-        # process that imports the simulator once (PRELOAD), and each worker is a fork of
-        # it, so the workers start without importing anything.  The first submit waits
-        # for that import (about 1 s): a thread makes it, so that the caller compiles the
-        # recipe meanwhile (see make_pool).
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(PRELOAD)
-        self.pool = ProcessPoolExecutor(workers, mp_context=ctx)
+        # fork would copy numba's and HDF5's state mid-use; the workers are forked from
+        # a fork server instead (runtime/forkserver.py).  The first submit waits for its
+        # imports (about 1 s): a thread makes it, so that the caller compiles the recipe
+        # meanwhile (see make_pool).
+        self.pool = ProcessPoolExecutor(workers, mp_context=forkserver.context())
         self._starting = threading.Thread(target=lambda: [self.pool.submit(warm) for _ in range(workers)],
                                           name="cps-workers-start", daemon=True)
         self._starting.start()

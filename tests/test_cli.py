@@ -281,3 +281,24 @@ def test_unknown_option_exit_2(work):
     proc = cps("check", "ok.yaml", "--frobnicate", cwd=work)
     assert proc.returncode == 2
     no_traceback(proc)
+
+
+@pytest.mark.parametrize("args, sweep", [
+    (["run", "r.yaml", "--workers", "2"], True),
+    (["run", "r.yaml", "--workers=4", "-o", "x.h5"], True),
+    (["run", "r.yaml", "--backend", "sim", "--workers", "2"], True),
+    (["run", "r.yaml", "--workers", "1"], False),
+    (["run", "r.yaml"], False),
+    (["run", "r.yaml", "--workers", "2", "--scheduler", "local"], False),
+    (["run", "r.yaml", "--workers", "2", "--scheduler=tcp://h:8786"], False),
+    (["run", "r.yaml", "--workers", "2", "--backend", "daq"], False),
+    (["run", "r.yaml", "--workers", "two"], False),
+    (["check", "r.yaml", "--workers", "2"], False),
+    ([], False),
+])
+def test_the_executable_starts_a_fork_server_only_for_a_local_sweep(args, sweep):
+    """``cps`` guesses from its arguments, before importing anything, whether to start
+    the workers' fork server early (cpsrecipe/entry.py)."""
+    from cpsrecipe.entry import local_sweep
+
+    assert local_sweep(args) is sweep
