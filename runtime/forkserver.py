@@ -11,6 +11,7 @@ library here: this module is imported first.
 from __future__ import annotations
 
 import multiprocessing
+import os
 
 #: what the fork server imports before it forks a worker
 PRELOAD = ["cpsrecipe.runtime.sim.warm"]
@@ -24,8 +25,21 @@ def context() -> multiprocessing.context.BaseContext:
 
 
 def start() -> None:
-    """Start the fork server now, without waiting for its imports."""
-    context()
+    """Start the fork server now, without waiting for its imports (idempotent).
+
+    It starts with ``PYTHONSAFEPATH`` set: Python 3.11's fork server ignores the
+    caller's ``sys.path`` and imports :data:`PRELOAD` with its current folder first,
+    which in a checkout of cps holds the source tree rather than the installed
+    package (``cpsrecipe/`` without ``runtime/``)."""
     from multiprocessing import forkserver
 
-    forkserver.ensure_running()
+    context()
+    saved = os.environ.get("PYTHONSAFEPATH")
+    os.environ["PYTHONSAFEPATH"] = "1"
+    try:
+        forkserver.ensure_running()
+    finally:
+        if saved is None:
+            del os.environ["PYTHONSAFEPATH"]
+        else:
+            os.environ["PYTHONSAFEPATH"] = saved

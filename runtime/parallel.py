@@ -100,6 +100,7 @@ class _LocalPool:
         # a fork server instead (runtime/forkserver.py).  The first submit waits for its
         # imports (about 1 s): a thread makes it, so that the caller compiles the recipe
         # meanwhile (see make_pool).
+        forkserver.start()  # already running if the cps executable started it
         self.pool = ProcessPoolExecutor(workers, mp_context=forkserver.context())
         self._starting = threading.Thread(target=lambda: [self.pool.submit(warm) for _ in range(workers)],
                                           name="cps-workers-start", daemon=True)

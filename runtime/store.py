@@ -1153,7 +1153,7 @@ class _Merged:
     """The consolidated file being filled while a run is written (``merge_as_written``):
     open under a temporary name beside the run file, moved over it by ``place``."""
 
-    def __init__(self, final: Path, tmp: Path, f: h5py.File | None):
+    def __init__(self, final: Path, tmp: Path | None, f: h5py.File | None):
         self.final, self.tmp = final, tmp
         self.file = f
         self.trials = f.create_group("trials") if f is not None else None
@@ -1165,7 +1165,14 @@ class _Merged:
         try:
             return cls(final, tmp, h5py.File(tmp, "w-", libver=_LIBVER))
         except OSError:
-            return cls(final, tmp, None)
+            with suppress(OSError):
+                os.unlink(tmp)
+            return cls.none(final)
+
+    @classmethod
+    def none(cls, final: Path) -> "_Merged":
+        """No merging for this run (``failed``): ``finalize`` copies every part."""
+        return cls(final, None, None)
 
     @property
     def failed(self) -> bool:
@@ -1177,8 +1184,10 @@ class _Merged:
             with suppress(Exception):
                 self.file.close()
             self.file = self.trials = None
-        with suppress(OSError):
-            os.unlink(self.tmp)
+        if self.tmp is not None:
+            with suppress(OSError):
+                os.unlink(self.tmp)
+            self.tmp = None
 
     def place(self, tids: list[str], root: Mapping[str, Any], durable: bool) -> bool:
         """Move the file over the run file if it holds exactly ``tids``; else remove it
@@ -1547,14 +1556,15 @@ class RunWriter:
         file; on any trouble give up merging (``finalize`` then copies every part)."""
         if not self.merge_as_written:
             return
-        if self._merged is None:
-            self._merged = _Merged.open(self.path)
+        if self._merged is None:  # a resumed run, with trials from before: copied at the end
+            fresh = set(self._trials) == {tid}
+            self._merged = _Merged.open(self.path) if fresh else _Merged.none(self.path)
         if self._merged.failed:
             return
-        needed = (1 << 20) + (self.parts / f"{tid}.h5").stat().st_size
         try:
             if tid in self._merged.ids:  # a replaced trial: its old group would stay as dead space
                 raise ResultsError(f"trial {tid} replaced")
+            needed = (1 << 20) + (self.parts / f"{tid}.h5").stat().st_size
             _ensure_room(self._merged.tmp, needed, "merge", "")
             self._copy_part(tid, self._merged.trials)
         except (ResultsError, OSError):

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -85,3 +87,22 @@ def test_parallel_needs_the_sim_backend():
     src = run_source(RECIPE, SHORT)
     with pytest.raises(InputError, match="daq backend runs on the rig's PC"):
         run_trials(src, backend="daq", workers=2, output=Path("/nonexistent/x.h5"))
+
+
+def test_workers_start_in_a_folder_holding_a_cpsrecipe_source_tree(tmp_path):
+    """Python 3.11's fork server imports with its current folder first on its path (it
+    ignores the caller's sys.path): run from a checkout of cps, whose cpsrecipe/ has no
+    runtime/, the workers must still import the installed package (runtime/forkserver.py)."""
+    checkout = tmp_path / "checkout"
+    (checkout / "cpsrecipe").mkdir(parents=True)
+    (checkout / "cpsrecipe" / "__init__.py").write_text("raise ImportError('the source tree')\n")
+    probe = tmp_path / "probe.py"
+    probe.write_text(
+        "from cpsrecipe.runtime.parallel import make_pool, warm\n"
+        "if __name__ == '__main__':\n"
+        "    pool = make_pool(2, None)\n"
+        "    print('warm', [pool.pool.submit(warm).result() for _ in range(2)])\n"
+        "    pool.close()\n")
+    out = subprocess.run([sys.executable, str(probe)], cwd=checkout, capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0 and "warm [None, None]" in out.stdout, out.stderr[-2000:]

@@ -881,14 +881,19 @@ def test_merge_copy_left_by_a_killed_writer_is_removed_on_resume(tmp_path):
             "w.merge_as_written = True\n"
             f"for tid in ('0000', '0001'): w.write_trial(sw.make_record(tid, {N_SAMPLES}))\n"
             "os._exit(0)  # killed: no close, no finalize\n")
-    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=120, cwd=tmp_path)
     assert len([p for p in tmp_path.iterdir() if ".merge-" in p.name]) == 1
     w = RunWriter.resume(path, durable=False)
     assert temp_files(tmp_path) == []
     assert w.completed_ids() == {"0000", "0001"}
+    w.merge_as_written = True  # a resumed run has trials from before: it consolidates at the end
+    w.write_trial(sw.make_record("0002", N_SAMPLES))
+    assert temp_files(tmp_path) == []
     w.finalize()
-    for tid, got in read_all(path).items():
-        assert_matches_record(got, sw.make_record(tid, N_SAMPLES))
+    got = read_all(path)
+    assert sorted(got) == ["0000", "0001", "0002"]
+    for tid in got:
+        assert_matches_record(got[tid], sw.make_record(tid, N_SAMPLES))
 
 
 def test_a_part_placed_by_a_worker_is_linked_not_rewritten(tmp_path):
