@@ -1,7 +1,7 @@
 """Process-wide settings for a long run: ``cps run``, ``cps check --preflight``
 and the fork server of ``--workers`` call :func:`settle_for_run` once start-up
 is over.  Measured on passive-pitch-validation on one core (benchmarks/run.py):
-5.45 s -> 5.0 s, peak memory unchanged."""
+5.45 s -> 5.0 s; peak memory 275 -> 287 MB (glibc now keeps what a trial frees)."""
 
 from __future__ import annotations
 

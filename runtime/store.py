@@ -511,6 +511,7 @@ def _libc_renameat2():
 
 
 _RENAMEAT2 = _libc_renameat2()
+_AT_FDCWD, _RENAME_EXCHANGE = -100, 2
 
 
 def _is_file(path: Path) -> bool:
@@ -518,7 +519,6 @@ def _is_file(path: Path) -> bool:
         return stat.S_ISREG(os.lstat(path).st_mode)
     except OSError:
         return False
-_AT_FDCWD, _RENAME_EXCHANGE = -100, 2
 
 
 def _replace(tmp: Path, final: Path) -> None:
@@ -687,11 +687,9 @@ def _h5_filter(comp: dict) -> dict:
 
 # Writing goes through h5py's low-level API (h5a/h5d/h5g): its high-level calls
 # check for and replace existing attributes and rebuild a dataset's property list
-# each time, and were 40 % of building a trial's part (28 -> 21 ms per trial of
-# passive-pitch-validation).  Every object written here is new.
+# each time, and were a quarter of building a trial's part (28 -> 20 ms per trial
+# of passive-pitch-validation).  Every object written here is new.
 _SCALAR_SPACE = h5s.create(h5s.SCALAR)
-
-
 _TYPES: dict[tuple, tuple[h5t.TypeID, h5t.TypeID]] = {}
 
 
