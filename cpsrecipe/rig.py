@@ -306,3 +306,12 @@ class Rig(Strict):
             raise ValueError("the rig names a calibration_file; load it with "
                              "cpsrecipe.runtime.calibration")
         return np.asarray(self.ft_sensor.calibration, dtype=float)
+
+
+def payload_mass(rig: Rig, axis: str) -> float:
+    """The physical mass (X/Y/Z, kg) or inertia (theta, kg m^2) an axis carries below
+    the F/T sensor: the m_physical of eq. 1, which the sensor sees as -m_physical a.
+
+    The one place every consumer (kernel plan, envelope, stability, simulator) reads it;
+    today the rig file's ``axes.<A>.physical_mass``."""
+    return float(rig.axes[axis].physical_mass)
