@@ -636,7 +636,8 @@ def compile_recipe(recipe: Recipe, rig: Rig, *, recipe_sha256: str = "",
     return TrialList.trusted(format=FORMAT, format_version=FORMAT_VERSION, recipe=recipe.recipe,
                              description=recipe.description, recipe_sha256=recipe_sha256,
                              rig=rig.rig, rig_sha256=rig_sha256, control_rate=rig.control_rate,
-                             recipe_file="", overrides=[], trials=trials)
+                             recipe_file="", overrides=[], command_ranges=c.command_ranges,
+                             sensor_mount=rig.sensor_mount.orientation, trials=trials)
 
 
 def natural_duration(plan: TrajectoryPlan) -> Optional[float]:

@@ -340,6 +340,7 @@ def check_output(path: Path, key: str = "-o", *, folder_must_exist: bool = True)
         resolved = str(Path(path).resolve())
     except (OSError, RuntimeError) as exc:  # symlink loops
         raise InputError(f"cannot resolve output path: {exc}", key=key, location=where) from None
+    rig = rig.mounted(recipe.payload, recipe.sensor_mount)  # the recipe's model below the sensor
     for system in SYSTEM_FOLDERS:
         if resolved == system or resolved.startswith(system + "/"):
             raise InputError(f"output path is inside {system}, a system folder", key=key,

@@ -14,7 +14,7 @@ from typing import Literal, Optional, Union
 from pydantic import Field, field_validator, model_validator
 
 from .fields import NonNegativeInt, PositiveInt, Strict, Value
-from .rig import LOAD_CHANNELS
+from .rig import LOAD_CHANNELS, Payload, SensorMount
 from .trajectories import ActiveSpecs
 from .units import NUMBER
 from .yamlsource import SourceMap
@@ -293,3 +293,7 @@ class Recipe(Strict):
 
 __all__ = ["Recipe", "AxisModes", "Passive", "ModeSwitch", "Locked", "Range", "Sweep",
            "LOAD_CHANNELS"]
+    payload: Optional[Payload] = Field(None, description="what hangs below the F/T sensor with "
+                                       "this recipe's model; replaces the rig's payload")
+    sensor_mount: Optional[SensorMount] = Field(None, description="where the F/T sensor sits; "
+                                                "the keys given replace the rig's")

@@ -7,18 +7,19 @@ Paper section 2 and Table 1 give the numbers for the ISU four-axis rig.
 
 from __future__ import annotations
 
-from typing import Literal, Optional
+from typing import Annotated, Literal, Optional, Union
 
 import numpy as np
-from pydantic import Field, field_validator, model_validator
+from pydantic import Discriminator, Field, Tag, field_validator, model_validator
 
 from .fields import (must_be_positive, non_negative_fields, positive_fields, PositiveInt, Quantity,
                      Strict)
-from .units import (ACCELERATION, ANGLE, ANGULAR_ACCELERATION, ANGULAR_RATE, FREQUENCY,
-                    INERTIA, LENGTH, MASS, RATIO, SPEED, TIME, VOLTAGE)
+from .units import (ACCELERATION, ANGLE, ANGULAR_ACCELERATION, ANGULAR_RATE, FORCE, FREQUENCY,
+                    INERTIA, LENGTH, MASS, RATIO, SPEED, TIME, VOLTAGE, Dim)
 
 AXES = ("X", "Y", "Z", "theta")
 LOAD_CHANNELS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+TORQUE = Dim("a torque", "2 N m")
 
 
 class CommandMap(Strict):
@@ -48,6 +49,56 @@ class CommandMap(Strict):
         """Inverse of :meth:`frequency_of`."""
         (p0, p1), (f0, f1) = self.position, self.frequency
         return p0 + (np.asarray(frequency) - f0) * (p1 - p0) / (f1 - f0)
+
+
+class CommandRanges(Strict):
+    """Named command ranges of one axis (issue 13): the position range a drive maps onto
+    its frequency band is a drive setting (ClearPath MSP), and range trades against
+    resolution (:mod:`cpsrecipe.resolution`).  A recipe selects one per axis
+    (``axes.<axis>.command_range``, else ``default``); ``cps run --backend daq`` checks
+    it against what the drive is set to (``--drive-ranges``)."""
+
+    default: str = Field(description="the range of a recipe that selects none")
+    ranges: dict[str, CommandMap] = Field(description="name -> {position, frequency}")
+
+    @model_validator(mode="after")
+    def _default_is_a_range(self):
+        if not self.ranges:
+            raise ValueError("command.ranges must name at least one range")
+        for name in self.ranges:
+            if not name.isidentifier():
+                raise ValueError(f"command range name {name!r} must be a word "
+                                 "(letters, digits, _)")
+        if self.default not in self.ranges:
+            raise ValueError(f"command.default {self.default!r} is not one of the ranges "
+                             f"({', '.join(self.ranges)})")
+        return self
+
+    def select(self, name: Optional[str] = None) -> CommandMap:
+        return self.ranges[self.default if name is None else name]
+
+    # the default range stands for the axis where no range is selected
+    @property
+    def position(self):
+        return self.select().position
+
+    @property
+    def frequency(self):
+        return self.select().frequency
+
+    def frequency_of(self, position):
+        return self.select().frequency_of(position)
+
+    def position_of(self, frequency):
+        return self.select().position_of(frequency)
+
+
+def _command_form(value) -> str:
+    """``command:`` is one map (``{position, frequency}``, the original form) or named
+    ranges (``{ranges, default}``)."""
+    if isinstance(value, dict):
+        return "ranges" if "ranges" in value or "default" in value else "map"
+    return "ranges" if isinstance(value, CommandRanges) else "map"
 
 
 class Transmission(Strict):
@@ -83,11 +134,21 @@ class _AxisCommon(Strict):
     def continuous(self) -> bool:
         return self.travel is None
 
-    _positive = positive_fields("max_speed", "max_acceleration", "physical_mass", check_fields=False)
+    def command_ranges(self) -> dict[str, CommandMap]:
+        """The axis's named command ranges ({} for a rig file's single map)."""
+        return dict(self.command.ranges) if isinstance(self.command, CommandRanges) else {}
 
-    @field_validator("following_error", check_fields=False)
+    def command_map(self, name: Optional[str] = None) -> CommandMap:
+        """The command map of range ``name`` (default: the default range, or the one map)."""
+        if isinstance(self.command, CommandRanges):
+            return self.command.select(name)
+        return self.command
+
+    _positive = positive_fields("max_speed", "max_acceleration", check_fields=False)
+
+    @field_validator("following_error", "physical_mass", check_fields=False)
     @classmethod
-    def _positive_following_error(cls, v):
+    def _positive_if_given(cls, v):
         return v if v is None else must_be_positive(v)
 
     @field_validator("travel", check_fields=False)
@@ -129,9 +190,10 @@ class LinearAxis(_AxisCommon):
     home: Quantity(LENGTH) = 0.0
     max_speed: Quantity(SPEED)
     max_acceleration: Quantity(ACCELERATION)
-    physical_mass: Quantity(MASS) = Field(description="moving mass below the F/T sensor: "
-                                          "the lower bound of a passive axis's mass")
-    command: "LinearCommandMap"
+    physical_mass: Optional[Quantity(MASS)] = Field(
+        None, description="moving mass below the F/T sensor (older rig files; give the rig's "
+        "payload instead): the lower bound of a passive axis's mass")
+    command: "LinearCommand"
     following_error: Optional[Quantity(LENGTH)] = Field(None, description=FOLLOWING_ERROR_DOC)
 
 
@@ -141,18 +203,43 @@ class RotaryAxis(_AxisCommon):
     home: Quantity(ANGLE) = 0.0
     max_speed: Quantity(ANGULAR_RATE)
     max_acceleration: Quantity(ANGULAR_ACCELERATION)
-    physical_mass: Quantity(INERTIA) = Field(description="rotating inertia below the F/T "
-                                             "sensor: the lower bound of a passive inertia")
-    command: "RotaryCommandMap"
+    physical_mass: Optional[Quantity(INERTIA)] = Field(
+        None, description="rotating inertia below the F/T sensor (older rig files; give the "
+        "rig's payload instead): the lower bound of a passive inertia")
+    command: "RotaryCommand"
     following_error: Optional[Quantity(ANGLE)] = Field(None, description=FOLLOWING_ERROR_DOC)
+
+
+RESOLUTION_DOC = (
+    "coarsest command step (one counter level, cpsrecipe.resolution) a trial over this "
+    "range may use at the positions it commands; the compiler fails a trial above it "
+    "(none: reported only)")
 
 
 class LinearCommandMap(CommandMap):
     position: tuple[Quantity(LENGTH), Quantity(LENGTH)]
+    resolution_limit: Optional[Quantity(LENGTH)] = Field(None, description=RESOLUTION_DOC)
 
 
 class RotaryCommandMap(CommandMap):
     position: tuple[Quantity(ANGLE), Quantity(ANGLE)]
+    resolution_limit: Optional[Quantity(ANGLE)] = Field(None, description=RESOLUTION_DOC)
+
+
+class LinearCommandRanges(CommandRanges):
+    ranges: dict[str, LinearCommandMap]
+
+
+class RotaryCommandRanges(CommandRanges):
+    ranges: dict[str, RotaryCommandMap]
+
+
+LinearCommand = Annotated[Union[Annotated[LinearCommandMap, Tag("map")],
+                                Annotated[LinearCommandRanges, Tag("ranges")]],
+                          Discriminator(_command_form)]
+RotaryCommand = Annotated[Union[Annotated[RotaryCommandMap, Tag("map")],
+                                Annotated[RotaryCommandRanges, Tag("ranges")]],
+                          Discriminator(_command_form)]
 
 
 LinearAxis.model_rebuild()
@@ -173,6 +260,8 @@ class FTSensor(Strict):
     calibration_file: Optional[str] = Field(None, description="ATI .cal file, relative to the rig file")
     noise: Quantity(VOLTAGE) = Field(0.002, description="RMS voltage noise (simulator)")
     bias: list[float] = Field([0.0] * 6, description="no-load offset volts (simulator)")
+    rated: Optional[Ratings] = Field(None, description="rated range per channel (N, N m); a "
+                                     "calibration_file's own ratings take precedence")
 
     _positive = positive_fields("rate", "range")
 
@@ -215,6 +304,80 @@ class FTSensor(Strict):
         return self
 
 
+class Payload(Strict):
+    """What hangs below the F/T sensor and turns with theta: the model, its shaft and mount.
+
+    The sensor carries its weight and inertia -- why the paper tares the sensor and
+    subtracts an in-air run (section 3.1).  X, Y and Z carry ``mass`` (the m_physical of
+    eq. 1); theta carries ``inertia + mass r^2`` (parallel axes, r the centre of mass's
+    distance from the theta axis).  A centre of mass off the axis also loads the sensor
+    with m r thetadot^2 (centripetal) and m r thetaddot (tangential)."""
+
+    mass: Quantity(MASS)
+    centre_of_mass: tuple[Quantity(LENGTH), Quantity(LENGTH), Quantity(LENGTH)] = Field(
+        (0.0, 0.0, 0.0), description="from the sensor's origin on the theta axis: x along the "
+        "model's chord towards its leading edge (lab X at theta = 0), y across it, z down")
+    inertia: Quantity(INERTIA) = Field(0.0, description="about its centre of mass, about Z")
+
+    _positive = positive_fields("mass")
+
+    _non_negative = non_negative_fields("inertia")
+
+    @property
+    def axis_inertia(self) -> float:
+        """Inertia about the theta axis, I_cm + m r^2."""
+        x, y, _ = self.centre_of_mass
+        return self.inertia + self.mass * (x * x + y * y)
+
+
+class SensorMount(Strict):
+    """Where the F/T sensor sits: ``turning`` with theta (below the theta drive), or
+    ``fixed`` in the lab above the theta axis, so that it keeps its orientation while the
+    model turns (the VAWT of section 4.2).  The fluid load acts at ``centre_of_pressure``
+    below the sensor, by default mid-span of the model hanging ``model_depth`` below it."""
+
+    orientation: Literal["turning", "fixed"] = "turning"
+    model_depth: Quantity(LENGTH) = Field(0.0, description="from the sensor's origin down to "
+                                          "the top of the model's span")
+    centre_of_pressure: Optional[Quantity(LENGTH)] = Field(
+        None, description="depth of the fluid load below the sensor (default: model_depth + "
+        "span / 2)")
+
+    _non_negative = non_negative_fields("model_depth")
+
+    @field_validator("centre_of_pressure")
+    @classmethod
+    def _below(cls, v):
+        return v if v is None else must_be_non_negative(v)
+
+    @property
+    def turns(self) -> bool:
+        return self.orientation == "turning"
+
+    def pressure_depth(self, span: float) -> float:
+        """Depth of the fluid load's centre of pressure below the sensor [m]."""
+        if self.centre_of_pressure is not None:
+            return float(self.centre_of_pressure)
+        return float(self.model_depth + 0.5 * span)
+
+
+class Ratings(Strict):
+    """The F/T sensor's rated range per channel (ATI Mini40 SI-40-2: 40, 40, 120 N and
+    2, 2, 2 N m), the load each channel measures up to."""
+
+    Fx: Quantity(FORCE)
+    Fy: Quantity(FORCE)
+    Fz: Quantity(FORCE)
+    Mx: Quantity(TORQUE)
+    My: Quantity(TORQUE)
+    Mz: Quantity(TORQUE)
+
+    _positive = positive_fields(*LOAD_CHANNELS)
+
+    def values(self) -> np.ndarray:
+        return np.array([getattr(self, c) for c in LOAD_CHANNELS])
+
+
 class Tunnel(Strict):
     max_speed: Quantity(SPEED) = 1.0
     test_section: tuple[Quantity(LENGTH), Quantity(LENGTH), Quantity(LENGTH)] = (3.0, 1.0, 0.5)
@@ -249,24 +412,49 @@ class Limits(Strict):
     max_trial_duration: Quantity(TIME) = 4 * 3600.0
     passive_max_omega_dt: float = Field(0.2, gt=0, description="omega_n * dt bound for the "
                                         "passive integrator at the control rate")
+    passive_min_gain_margin: float = Field(
+        2.0, gt=0, description="smallest gain margin of a passive axis's closed loop with the "
+        "lag (cpsrecipe.stability, docs/stability.md): the factor by which the payload's and "
+        "the fluid's reaction to the axis's own motion may exceed the model before the loop "
+        "grows; 2 (6 dB) is the customary minimum, and covers a payload or added mass twice "
+        "what the rig file and the hydro model say")
 
     _positive = positive_fields("max_trial_duration")
+
+
+#: Highest control rate: the daq loop's step takes 65-110 us (p50-p99, README "Loop
+#: timing"), so a 100 us period is the most it can approach; it must also not exceed
+#: ft_sensor.rate (each step averages whole sensor samples).
+MAX_CONTROL_RATE = 10_000.0
 
 
 class Rig(Strict):
     rig: str = Field(description="rig name")
     description: str = ""
-    control_rate: Quantity(FREQUENCY) = 1000.0
+    control_rate: Quantity(FREQUENCY) = Field(1000.0, description="controller step rate; "
+                                              "at most 10 kHz and at most ft_sensor.rate")
     lag: Quantity(TIME) = Field(0.011, description="measured end-to-end lag (Fig. 5)")
     axes: dict[Literal["X", "Y", "Z", "theta"], Axis]
     ft_sensor: FTSensor
     tunnel: Tunnel = Tunnel()
     wiring: Wiring = Wiring()
     limits: Limits = Limits()
+    payload: Optional[Payload] = Field(None, description="what hangs below the F/T sensor "
+                                       "(replaces the axes' physical_mass of older rig files)")
+    sensor_mount: SensorMount = SensorMount()
 
     _positive = positive_fields("control_rate")
 
     _non_negative = non_negative_fields("lag")
+
+    @field_validator("control_rate")
+    @classmethod
+    def _loop_can_keep_up(cls, v):
+        if v > MAX_CONTROL_RATE:
+            raise ValueError(f"{v:.6g} Hz is above {MAX_CONTROL_RATE:.6g} Hz: a "
+                             "control step computes in 65-110 us (p50-p99, measured), so "
+                             "faster loops miss their deadlines")
+        return v
 
     @field_validator("ft_sensor")
     @classmethod
@@ -295,11 +483,45 @@ class Rig(Strict):
                     raise ValueError(f"axes.{name}.home is outside its travel")
         if self.control_rate > self.ft_sensor.rate:
             raise ValueError("control_rate must not exceed ft_sensor.rate")
+        stated = [name for name, axis in self.axes.items() if axis.physical_mass is not None]
+        if self.payload is not None and stated:
+            raise ValueError(f"give the payload or the axes' physical_mass, not both "
+                             f"(axes {', '.join(stated)} state the payload's mass again)")
+        if self.payload is None and len(stated) < len(AXES):
+            missing = [a for a in AXES if a not in stated]
+            raise ValueError(f"give payload: {{mass, centre_of_mass, inertia}} (or, as older "
+                             f"rig files do, physical_mass on every axis: missing on "
+                             f"{', '.join(missing)})")
         return self
+
+    def mounted(self, payload: Optional[Payload] = None,
+                sensor_mount: Optional[SensorMount] = None) -> "Rig":
+        """This rig carrying a recipe's payload (it replaces the rig's, or the axes'
+        physical_mass) with the keys of a recipe's ``sensor_mount`` replacing the rig's."""
+        update: dict = {}
+        if payload is not None:
+            update["payload"] = payload
+            update["axes"] = {name: axis.model_copy(update={"physical_mass": None})
+                              for name, axis in self.axes.items()}
+        if sensor_mount is not None:
+            given = {k: getattr(sensor_mount, k) for k in sensor_mount.model_fields_set}
+            update["sensor_mount"] = self.sensor_mount.model_copy(update=given)
+        return self.model_copy(update=update) if update else self
 
     @property
     def dt(self) -> float:
         return 1.0 / self.control_rate
+
+    def driven(self, ranges: dict[str, str]) -> "Rig":
+        """The rig with each axis of ``ranges`` (axis -> range name) commanded over that
+        named range: a copy whose axes carry one command map each (the default range
+        where ``ranges`` names none), as every backend and check reads it."""
+        axes = {}
+        for name, axis in self.axes.items():
+            if isinstance(axis.command, CommandRanges):
+                axis = axis.model_copy(update={"command": axis.command_map(ranges.get(name))})
+            axes[name] = axis
+        return self.model_copy(update={"axes": axes})
 
     def calibration_matrix(self) -> np.ndarray:
         if self.ft_sensor.calibration is None:
@@ -312,6 +534,10 @@ def payload_mass(rig: Rig, axis: str) -> float:
     """The physical mass (X/Y/Z, kg) or inertia (theta, kg m^2) an axis carries below
     the F/T sensor: the m_physical of eq. 1, which the sensor sees as -m_physical a.
 
-    The one place every consumer (kernel plan, envelope, stability, simulator) reads it;
-    today the rig file's ``axes.<A>.physical_mass``."""
+    The one place every consumer (kernel plan, envelope, stability, simulator) reads it:
+    the rig's (or recipe's) ``payload`` -- its mass for X, Y, Z and its inertia about the
+    theta axis, I_cm + m r^2, for theta -- or, in older rig files without one, the axis's
+    own ``physical_mass``.  A rig file may not give both."""
+    if rig.payload is not None:
+        return rig.payload.axis_inertia if axis == "theta" else float(rig.payload.mass)
     return float(rig.axes[axis].physical_mass)

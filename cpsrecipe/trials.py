@@ -195,6 +195,13 @@ class TrialList(Frozen):
         return float(sum(t.timeline.total for t in self.trials))
 
     def usage(self) -> dict[str, dict[str, float]]:
+    # axis -> the rig file's named command range each axis is driven over (issue 13);
+    # empty, and not written, for a rig without named ranges
+    command_ranges: dict[str, str] = Field(default_factory=dict, exclude_if=lambda v: not v)
+    # the F/T sensor's mount (rig.SensorMount.orientation): the frame of every stored load;
+    # written only when not "turning", so older trial lists read as before
+    sensor_mount: Literal["turning", "fixed"] = Field("turning",
+                                                      exclude_if=lambda v: v == "turning")
         """Peak usage per axis and quantity over all trials (fraction of the limit)."""
         out: dict[str, dict[str, float]] = {}
         for trial in self.trials:

@@ -67,6 +67,8 @@ MODE_LOCKED, MODE_ACTIVE, MODE_PASSIVE = 0, 1, 2
 # blend-weight columns: w, dw/dt, d2w/dt2
 W_VALUE, W_RATE, W_RATE2 = range(3)
 
+# P_FRAME codes (:func:`frame_code`): rotate the measured load into the lab, or use it as is
+FRAME_LAB, FRAME_SENSOR = 0, 1
 # status codes returned by controller_step
 OK = 0
 PASSIVE_LIMIT = 10      # + axis index
@@ -140,11 +142,19 @@ def trapezoid_step(x, v, a, force, m, b, k, dt):
 
 @njit(cache=True, inline="always")
 def driving_load(load6, channel, frame, theta):
-    """The load channel driving a passive axis, in the lab or sensor frame.
+    """The load channel driving a passive axis (``frame``: :func:`frame_code`).
+def frame_code(frame: str, sensor_turns: bool) -> int:
+    """The ``P_FRAME`` of a passive axis driven by a load in ``frame`` (lab or sensor):
+    FRAME_LAB -- rotate the measured load by theta each step -- only for the lab frame of
+    a sensor turning with theta; a sensor fixed in the lab measures in the lab frame, so
+    there (and in the sensor frame) the measured load drives the axis as it is."""
+    return FRAME_LAB if frame == "lab" and sensor_turns else FRAME_SENSOR
 
-    The sensor frame rotates with theta; lab = R(theta) sensor for X/Y pairs.
+
+
+    A turning sensor's frame rotates with theta; lab = R(theta) sensor for X/Y pairs.
     """
-    if frame == 1 or channel == 2 or channel == 5:  # sensor frame, or Fz / Mz (axis of rotation)
+    if frame == FRAME_SENSOR or channel == 2 or channel == 5:  # as measured, or Fz / Mz
         return load6[channel]
     c, s = np.cos(theta), np.sin(theta)
     if channel == 0:

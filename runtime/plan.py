@@ -95,7 +95,7 @@ def _passive_row(plan: AxisPlan, rig: Rig, sos_out: np.ndarray, extra_out: np.nd
         return row
     row[K.P_MASS], row[K.P_DAMP], row[K.P_STIFF] = p.mass, p.damping, p.stiffness
     row[K.P_LOAD] = LOAD_CHANNELS.index(p.load)
-    row[K.P_FRAME] = 0 if p.frame == "lab" else 1
+    row[K.P_FRAME] = K.frame_code(p.frame, rig.sensor_mount.turns)
     row[K.P_LO], row[K.P_HI] = p.limits
     if p.filter_cutoff is not None:
         sos = butterworth_sos(p.filter_cutoff, p.filter_order, rig.control_rate)

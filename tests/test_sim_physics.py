@@ -20,7 +20,7 @@ import pytest
 from cpsrecipe.compiler import compile_recipe
 from cpsrecipe.loading import load_rig, validate
 from cpsrecipe.recipe import Recipe
-from cpsrecipe.rig import AXES, LOAD_CHANNELS
+from cpsrecipe.rig import AXES, LOAD_CHANNELS, payload_mass
 from cpsrecipe.runtime.runner import run_source, run_trials
 from cpsrecipe.runtime.sim.backend import SimBackend
 from cpsrecipe.runtime.store import open_results, read_trial
@@ -122,11 +122,14 @@ def test_in_air_load_is_payload_inertia_and_tare_removes_bias(sine_run):
     d = outcome.segment.data
     load = d["load"]
     lag = int(round(RIG.lag / DT))
-    I = RIG.axes["theta"].physical_mass         # 2e-4 kg m^2 below the sensor
+    I = payload_mass(RIG, "theta")              # 2e-4 kg m^2 about the axis below the sensor
+    m, (cx, cy, _) = RIG.payload.mass, RIG.payload.centre_of_mass
     # the measured theta lags the command by the rig lag, and so does its acceleration
     start = int(round(1.5 / DT))
     acc = d["acceleration"][start - lag: len(load) - lag, TH]
-    mz = load[start:, 5]
+    # the centre of mass off the axis (r = R(theta) c) adds -m (r x a_Y)_z = -m r_x Y'' to Mz
+    th, ydd = d["command"][start - lag: len(load) - lag, TH], d["acceleration"][start - lag: len(load) - lag, Y]
+    mz = load[start:, 5] + m * (cx * np.cos(th) - cy * np.sin(th)) * ydd
     coef = -np.dot(mz, acc) / np.dot(acc, acc)
     # the servo (40 Hz) follows 1.5 Hz with |H| = 1 and a ~0.1 ms phase residue; its
     # sampled velocity, and so its step-mean acceleration, carry a ~0.5 % in-phase deficit
@@ -145,9 +148,11 @@ def test_in_air_load_is_payload_inertia_and_tare_removes_bias(sine_run):
     # without the tare the same rest load would be U V_bias (+ the payload weight on Fz)
     untared = CALIB @ np.asarray(RIG.ft_sensor.bias)
     assert np.all(np.abs(untared) > 50 * tol)
-    assert np.allclose(be.controller.bias, RIG.ft_sensor.bias
-                       + np.linalg.inv(CALIB) @ np.array([0, 0, RIG.axes["Z"].physical_mass
-                                                          * 9.80665, 0, 0, 0]), atol=2e-4)
+    # the payload's weight m g at its centre of mass c: Fz = m g, (Mx, My) = m g (c_y, -c_x)
+    cz_weight = payload_mass(RIG, "Z") * 9.80665
+    at_rest = np.array([0, 0, cz_weight, cy * cz_weight, -cx * cz_weight, 0])
+    assert np.allclose(be.controller.bias, RIG.ft_sensor.bias + np.linalg.inv(CALIB) @ at_rest,
+                       atol=2e-4)
 
 
 # --------------------------------------------------------------------------- 12. determinism

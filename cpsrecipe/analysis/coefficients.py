@@ -7,6 +7,9 @@ Sign conventions (decided here, tested in tests/test_analysis_coefficients.py)
   load in the SENSOR frame, which turns with theta and is the lab frame at
   theta = 0: ``lab = R(theta) sensor``, so ``Fx_lab = Fx cos(theta) - Fy sin(theta)``
   and ``Fy_lab = Fx sin(theta) + Fy cos(theta)``; Fz and Mz are the same in both.
+  A sensor fixed in the lab above the theta axis (the trial list's
+  ``sensor_mount: fixed``) measures in the lab frame: there the angle is 0
+  (``TrialData.sensor_angle``), and thrust is its Fx.
 * Loads.  The stored load is the load ON the foil (fluid, plus the payload's
   inertia and weight that the sensor carries).  A positive Mz would turn the
   foil to positive theta.

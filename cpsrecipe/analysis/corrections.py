@@ -99,6 +99,12 @@ class InertiaTare:
             raise CorrectionError(f"trial {td.id} has a passive axis; an in-air run cannot repeat "
                                   "load-driven kinematics (inertia subtraction needs prescribed "
                                   "motion only)", key="--inertia", location=Location(str(self.path)))
+        mount = self.results.info.trial_list.sensor_mount
+        if mount != td.sensor_mount:
+            raise CorrectionError(
+                f"the in-air run's sensor is {mount} and trial {td.id}'s is {td.sensor_mount}: "
+                "their loads are in different frames (sensor_mount.orientation)",
+                key="--inertia", location=Location(str(self.path)))
         ids = self.match(td.trial)
         if not ids:
             raise CorrectionError(
@@ -160,8 +166,7 @@ class DragTare:
 
     def correct(self, td: TrialData) -> tuple[TrialData, np.ndarray]:
         tare = self.at(float(td.trial.flow.get("U", 0.0)))
-        theta = td.signal("theta")
-        sensor = co.lab_to_sensor(np.broadcast_to(tare, td.load.shape), theta)
+        sensor = co.lab_to_sensor(np.broadcast_to(tare, td.load.shape), td.sensor_angle())
         return dataclasses.replace(td, load=td.load - sensor), tare
 
 

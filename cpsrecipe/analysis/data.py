@@ -65,7 +65,8 @@ def run_info(path: str | os.PathLike) -> RunInfo:
 @dataclass
 class TrialData:
     """One trial's samples: ``t`` (s, trial time), ``load`` (n, 6) sensor frame,
-    ``axes[axis][signal]`` for signal in command, measured, mode."""
+    ``axes[axis][signal]`` for signal in command, measured, mode; ``sensor_mount`` the
+    sensor's (``turning`` with theta, or ``fixed`` in the lab), from the trial list."""
 
     id: str
     status: str
@@ -76,6 +77,7 @@ class TrialData:
     axes: dict[str, dict[str, np.ndarray]]
     events: list[tuple[float, str, str, str]] = field(default_factory=list)
     piv: dict[str, np.ndarray] = field(default_factory=dict)
+    sensor_mount: str = "turning"
 
     @property
     def dt(self) -> float:
@@ -92,6 +94,12 @@ class TrialData:
 
     def signal(self, axis: str, name: str = "measured") -> np.ndarray:
         return self.axes[axis][name]
+
+    def sensor_angle(self) -> np.ndarray:
+        """The sensor frame's angle from the lab: theta for a sensor turning with it, 0 for
+        one fixed in the lab (lab = R(angle) sensor)."""
+        theta = self.signal("theta")
+        return theta if self.sensor_mount == "turning" else np.zeros_like(theta)
 
     def switches(self, axis: Optional[str] = None) -> list[tuple[float, str, str]]:
         """SWITCH events (time, axis, new mode)."""
@@ -128,7 +136,7 @@ def read_trial_data(f: h5py.File, info: RunInfo, tid: str) -> TrialData:
     if trial is None:
         trial = Trial.model_validate_json(_text(g.attrs["trial"]))
     return TrialData(tid, info.statuses.get(tid, ""), info.exit_reasons.get(tid, ""), trial,
-                     t, load, axes, events, piv)
+                     t, load, axes, events, piv, info.trial_list.sensor_mount)
 
 
 class Results:

@@ -187,7 +187,7 @@ def _deriv(ctx: Context, x: np.ndarray) -> np.ndarray:
 
 
 def _lab(ctx: Context) -> np.ndarray:
-    return co.sensor_to_lab(ctx.td.load, ctx["theta"])
+    return co.sensor_to_lab(ctx.td.load, ctx["sensor_angle"])
 
 
 def _orbit_centre(ctx: Context) -> tuple[float, float]:
@@ -208,11 +208,12 @@ SIGNALS: dict[str, Callable[[Context], np.ndarray]] = {
     **{f"{a}_dot": (lambda ctx, a=a: _deriv(ctx, ctx[a])) for a in ("X", "Y", "Z", "theta")},
     "cos_theta": lambda ctx: np.cos(ctx["theta"]),   # circular averages of a turning axis
     "sin_theta": lambda ctx: np.sin(ctx["theta"]),
+    "sensor_angle": lambda ctx: ctx.td.sensor_angle(),   # theta, or 0 for a sensor fixed in the lab
     "lab": _lab,
     "Fx_lab": lambda ctx: ctx["lab"][:, 0],
     "Fy_lab": lambda ctx: ctx["lab"][:, 1],
     "Mz": lambda ctx: ctx.td.load[:, 5],
-    "thrust": lambda ctx: co.thrust(ctx.td.load[:, 0], ctx.td.load[:, 1], ctx["theta"]),
+    "thrust": lambda ctx: co.thrust(ctx.td.load[:, 0], ctx.td.load[:, 1], ctx["sensor_angle"]),
     "C_T": lambda ctx: ctx["thrust"] / ctx.q_force,
     "pitch_power": lambda ctx: co.pitch_input_power(ctx["Mz"], ctx["theta_dot"]),
     "C_P": lambda ctx: ctx["pitch_power"] / ctx.q_power,

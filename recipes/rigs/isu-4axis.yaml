@@ -16,8 +16,8 @@ axes:
     max_speed: 4 m/s           # Table 1
     max_acceleration: 10 m/s^2 # assumed
     transmission: {lead: 75 mm, gearbox: 1}   # 75 mm/rev (Table 1)
-    physical_mass: 0.8 kg      # assumed: payload below the F/T sensor
-    command: {position: [-1.35 m, 1.35 m], frequency: [1 kHz, 6 kHz]}   # section 2.4
+    command: {position: [-1.35 m, 1.35 m], frequency: [1 kHz, 6 kHz],  # section 2.4
+              resolution_limit: 0.5 mm}    # assumed; steps 0.13 mm at the centre, 0.39 at the top
     servo: {bandwidth: 40 Hz, damping_ratio: 0.7}  # assumed (simulator): group delay 5.6 ms
     following_error: 5 mm      # assumed: |measured - command lag earlier|; simulator only (no encoder)
   Y:                           # transverse; ServoBelt LoopTrack
@@ -27,8 +27,8 @@ axes:
     max_speed: 4 m/s           # Table 1
     max_acceleration: 10 m/s^2 # assumed
     transmission: {lead: 75 mm, gearbox: 1}
-    physical_mass: 0.8 kg      # assumed
-    command: {position: [-0.375 m, 0.375 m], frequency: [1 kHz, 3 kHz]}  # section 2.4
+    command: {position: [-0.375 m, 0.375 m], frequency: [1 kHz, 3 kHz],  # section 2.4
+              resolution_limit: 0.1 mm}    # assumed; steps 0.03 / 0.07 mm
     servo: {bandwidth: 40 Hz, damping_ratio: 0.7}  # assumed
     following_error: 5 mm      # assumed
   Z:                           # vertical, +Z down; ServoBelt Standard, brake
@@ -38,8 +38,8 @@ axes:
     max_speed: 4 m/s           # Table 1
     max_acceleration: 5 m/s^2  # assumed (vertical, braked axis)
     transmission: {lead: 75 mm, gearbox: 1}
-    physical_mass: 0.8 kg      # assumed
-    command: {position: [-0.25 m, 0.25 m], frequency: [1 kHz, 2 kHz]}    # section 2.4
+    command: {position: [-0.25 m, 0.25 m], frequency: [1 kHz, 2 kHz],    # section 2.4
+              resolution_limit: 0.1 mm}    # assumed; steps 0.02 / 0.04 mm
     brake: true                # Teknic NEMA 34 brake (section 2.1)
     servo: {bandwidth: 30 Hz, damping_ratio: 0.8}  # assumed
     following_error: 5 mm      # assumed
@@ -51,11 +51,21 @@ axes:
     max_acceleration: 10000 deg/s^2   # assumed
     transmission: {gearbox: 10}        # 10:1 (Table 1)
     encoder: {counts_per_rev: 20000}   # US Digital E3 (Table 1)
-    physical_mass: 0.0002 kg m^2       # assumed: foil and shaft below the sensor
-    command: {position: [-16 rev, 16 rev], frequency: [5 kHz, 10 kHz]}  # section 2.4; range assumed
+    # The drive maps its 5-10 kHz band (section 2.4) onto one position range, set in
+    # ClearPath MSP; a recipe selects one (axes.theta.command_range, else the default) and
+    # `cps run --backend daq --drive-ranges theta=NAME` states what the drive is set to.
+    # One counter level (100 MHz, 2-tick steps) is 2 f^2 / 100 MHz in frequency, so
+    # pitch: 0.054 deg at the centre, 0.096 deg at 10 kHz; continuous: 2.6 / 4.6 deg.
+    command:
+      default: pitch
+      ranges:
+        pitch:                 # pitching and passive pitch, up to +-120 deg (assumed range)
+          {position: [-120 deg, 120 deg], frequency: [5 kHz, 10 kHz], resolution_limit: 0.1 deg}
+        continuous:            # many turns (the vawt); 1.2-4.6 deg steps (assumed range)
+          {position: [-16 rev, 16 rev], frequency: [5 kHz, 10 kHz], resolution_limit: 3 deg}
     servo: {bandwidth: 40 Hz, damping_ratio: 0.7}  # assumed
     following_error: 4 deg     # assumed: the encoder vs the command lag earlier; allows the
-                               # counter's command steps (2.6 deg at 7.5 kHz) + servo residual
+                               # continuous range's command steps (2.6 deg at 7.5 kHz) + servo residual
 
 ft_sensor:                     # ATI Mini40 IP65, 4000 Hz, +-10 V (section 2.1)
   model: ATI Mini40 IP65
@@ -73,6 +83,25 @@ ft_sensor:                     # ATI Mini40 IP65, 4000 Hz, +-10 V (section 2.1)
     - [ 0.00,  0.00,  0.00,  0.00,  0.00,  0.20]
   noise: 2 mV                  # assumed RMS (simulator)
   bias: [0.12, -0.08, 0.30, 0.02, -0.05, 0.04]   # assumed no-load offsets (simulator)
+  # rated range per channel: the Mini40's SI-40-2 calibration (assumed: the paper does not
+  # say which); a calibration_file's own ratings replace these
+  rated: {Fx: 40 N, Fy: 40 N, Fz: 120 N, Mx: 2 N m, My: 2 N m, Mz: 2 N m}
+
+# What hangs below the F/T sensor and turns with theta (model, shaft, mount); X, Y and Z
+# carry its mass, theta its inertia about the axis, I_cm + m r^2 = 2.0e-4 kg m^2.  Recipes
+# override it for their own model (payload: {...} replaces this whole block).
+payload:
+  mass: 0.8 kg                 # assumed
+  centre_of_mass: [-7 mm, 0 mm, 100 mm]   # assumed: 7 mm behind the theta axis (along the
+                               # chord, downstream at theta = 0), 0.10 m below the sensor
+  inertia: 1.608e-4 kg m^2     # assumed: about the centre of mass
+
+# Where the sensor sits: turning with theta (it is below the theta drive), the model's span
+# starting at the sensor, so the fluid load acts at mid-span below it.  A recipe may
+# override any of these keys (sensor_mount: {orientation: fixed} for section 4.2's VAWT).
+sensor_mount:
+  orientation: turning         # turning (with theta) | fixed (above the theta axis, in the lab)
+  model_depth: 0 m             # assumed: sensor origin to the top of the model's span
 
 tunnel:
   max_speed: 1 m/s             # section 2.1

@@ -52,7 +52,7 @@ from numba import njit
 from ...rig import AXES, Rig
 from ..sim import hydro as H
 from ..sim.loop import HYDRO_IDS, HYDRO_STATES, hydro_init, hydro_step, kinematics
-from ..sim.plant import (GRAVITY, X_ACC, X_POS, X_VEL, noise_block, plant_params, sensor_load,
+from ..sim.plant import (X_ACC, X_POS, X_VEL, noise_block, plant_params, sensor_load,
                          sensor_volts, servo_step)
 from .hardware import (HardwareError, HardwareTimeout, RigFault, RigIO, TriggerError,
                        coerce_counter_hz, position_of)
@@ -86,8 +86,7 @@ def plant_step(ps, delay, slot, cmd, smooth, alpha, u, phi, gamma, omega, zeta, 
     sensor_load(fluid, ps, payload, lab)
     for c in range(6):
         lab[c] += extra_load[c]
-    sensor_volts(lab_prev, lab, ps[3, X_POS], calib_inv, bias, noise_sub, range_volts, lsb,
-                 volts_out, scratch)
+    sensor_volts(lab_prev, lab, calib_inv, bias, noise_sub, range_volts, lsb, volts_out, scratch)
     for c in range(6):
         lab_prev[c] = lab[c]
 
@@ -128,8 +127,8 @@ class EmulatedRig:
         self.kin = np.zeros(9)
         self.fluid = np.zeros(6)
         self.lab = np.zeros(6)
-        self.lab_prev = np.zeros(6)
-        self.lab_prev[2] = pp.payload[2] * GRAVITY
+        self.lab_prev = np.zeros(6)   # the sensor-frame load of the last step (at rest here)
+        sensor_load(np.zeros(6), self.ps, pp.payload, self.lab_prev)
         self.extra_load = np.zeros(6)
         self.faults = dict(faults or {})
         if "load_offset" in self.faults:
@@ -257,7 +256,9 @@ class EmulatedRig:
             self.hp = H.make_params(U=self.U, rho=float(trial.flow["rho"]),
                                     chord=float(trial.model["chord"]),
                                     span=float(trial.model["span"]),
-                                    pivot=float(trial.model["pivot"]), nu=float(trial.flow["nu"]))
+                                    pivot=float(trial.model["pivot"]), nu=float(trial.flow["nu"]),
+                                    depth=self.rig.sensor_mount.pressure_depth(
+                                        float(trial.model["span"])))
             self.hydro = HYDRO_IDS[trial.hydro]
             kinematics(self.ps, self.kin)
             hydro_init(self.hydro, self.hs, self.hp, self.kin)

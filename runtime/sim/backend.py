@@ -24,7 +24,7 @@ from ..plan import StepPlan, hold_plan
 from ..store import STORE_DTYPE
 from . import hydro as H
 from .loop import HYDRO_IDS, HYDRO_STATES, hydro_init, run_steps, scratch_arrays
-from .plant import GRAVITY, X_POS, noise_table, plant_params, trial_rng
+from .plant import X_POS, noise_table, plant_params, sensor_load, trial_rng
 
 CHUNK_SECONDS = 20.0   # Ctrl-C is seen between chunks of compiled steps
 TABLE_STREAM = 0xFFFFFFFF  # the noise table's stream (segments use 0 and trial index + 1)
@@ -71,8 +71,7 @@ class SimBackend:
         self.ps[:] = 0.0
         self.ps[:, X_POS] = positions
         self.delay[:] = positions[:, None]
-        self.lab_prev[:] = 0.0
-        self.lab_prev[2] = self.pp.payload[2] * GRAVITY
+        sensor_load(np.zeros(6), self.ps, self.pp.payload, self.lab_prev)  # at rest, no flow
         kin = np.zeros(9)
         kin[0], kin[1], kin[2] = positions[0], positions[1], positions[3]
         hydro_init(self.hydro, self.hs, self.hp, kin)
@@ -83,7 +82,8 @@ class SimBackend:
         U = float(trial.flow["U"]) if in_flow else 0.0
         self.hp = H.make_params(U=U, rho=float(trial.flow["rho"]), chord=float(trial.model["chord"]),
                                 span=float(trial.model["span"]), pivot=float(trial.model["pivot"]),
-                                nu=float(trial.flow["nu"]))
+                                nu=float(trial.flow["nu"]),
+                                depth=self.rig.sensor_mount.pressure_depth(float(trial.model["span"])))
         self.hydro = HYDRO_IDS[trial.hydro]
 
     def calibrate(self, seconds: float) -> np.ndarray:

@@ -24,13 +24,17 @@ Conventions (the paper's lab frame)
   ``theta`` (Theodorsen's ``alpha``), surge is ``x``: moving upstream
   (``xdot > 0``) *increases* the relative speed, ``U_rel = U + xdot``.
 * Loads are returned in the LAB frame as the force on the body
-  ``(Fx, Fy, Fz)`` and the moment about the pivot ``(Mx, My, Mz)``, strip
-  theory times span; ``Fz = Mx = My = 0``.  Positive ``Mz`` accelerates
-  ``theta`` positively (``I thetadd = Mz``).
+  ``(Fx, Fy, Fz)``, strip theory times span (``Fz = 0``), and its moment
+  ``(Mx, My, Mz)`` about the point of the pivot (theta) axis at the F/T
+  sensor.  The force acts at a centre of pressure: chordwise where each model
+  puts it (its moment about the pivot axis is ``Mz``), spanwise ``depth``
+  below the sensor (``P_DEPTH``; +Z is down), so ``Mx = -depth Fy`` and
+  ``My = depth Fx`` (:func:`write_planar_load`).  Positive ``Mz``
+  accelerates ``theta`` positively (``I thetadd = Mz``).
 
 Interface
 ---------
-``params = make_params(U, rho, chord, span, pivot, cd0, cd90, nu)`` builds the
+``params = make_params(U, rho, chord, span, pivot, cd0, cd90, nu, depth)`` builds the
 float64 parameter vector (indices ``P_*``).  The kinematics vector ``kin`` is
 float64[9] = ``x, y, theta, xd, yd, thetad, xdd, ydd, thetadd`` of the pivot in
 the lab frame (indices ``K_*``).  Each model provides its state length
@@ -87,7 +91,7 @@ from numba import njit
 
 __all__ = [
     "P_U", "P_RHO", "P_CHORD", "P_SPAN", "P_PIVOT", "P_CD0", "P_CD90", "P_NU",
-    "N_PARAMS",
+    "P_DEPTH", "N_PARAMS",
     "K_X", "K_Y", "K_THETA", "K_XD", "K_YD", "K_THETAD", "K_XDD", "K_YDD",
     "K_THETADD", "N_KIN",
     "L_FX", "L_FY", "L_FZ", "L_MX", "L_MY", "L_MZ",
@@ -105,8 +109,8 @@ __all__ = [
 # --------------------------------------------------------------------------
 # vector layouts
 # --------------------------------------------------------------------------
-P_U, P_RHO, P_CHORD, P_SPAN, P_PIVOT, P_CD0, P_CD90, P_NU = range(8)
-N_PARAMS = 8
+P_U, P_RHO, P_CHORD, P_SPAN, P_PIVOT, P_CD0, P_CD90, P_NU, P_DEPTH = range(9)
+N_PARAMS = 9
 
 K_X, K_Y, K_THETA, K_XD, K_YD, K_THETAD, K_XDD, K_YDD, K_THETADD = range(9)
 N_KIN = 9
@@ -133,6 +137,7 @@ def make_params(
     cd0: float = 0.03,
     cd90: float = 2.0,
     nu: float = 1.0e-6,
+    depth: float = 0.0,
 ) -> np.ndarray:
     """Build the float64 parameter vector (indices ``P_*``).
 
@@ -141,10 +146,11 @@ def make_params(
     behind the leading edge / chord (0 = leading edge, 0.25 = quarter chord),
     ``cd0`` profile-drag coefficient at zero incidence, ``cd90`` flat-plate
     normal-force coefficient at 90 deg, ``nu`` kinematic viscosity [m^2/s]
-    (stored for Reynolds-number bookkeeping; no model uses it yet).
+    (stored for Reynolds-number bookkeeping; no model uses it yet), ``depth``
+    of the centre of pressure below the F/T sensor [m] (the lever arm of Mx, My).
     """
     values = {"U": U, "rho": rho, "chord": chord, "span": span, "pivot": pivot,
-              "cd0": cd0, "cd90": cd90, "nu": nu}
+              "cd0": cd0, "cd90": cd90, "nu": nu, "depth": depth}
     problems = []
     for name, value in values.items():
         if not math.isfinite(float(value)):
@@ -152,7 +158,8 @@ def make_params(
     limits = (("U", 0.0, "must be >= 0 (the stream always flows towards -X)"),
               ("rho", 0.0, "must be > 0"), ("chord", 0.0, "must be > 0"),
               ("span", 0.0, "must be > 0"), ("cd0", 0.0, "must be >= 0"),
-              ("cd90", 0.0, "must be >= 0"), ("nu", 0.0, "must be > 0"))
+              ("cd90", 0.0, "must be >= 0"), ("nu", 0.0, "must be > 0"),
+              ("depth", 0.0, "must be >= 0 (below the sensor)"))
     strict = {"rho", "chord", "span", "nu"}
     for name, low, rule in limits:
         v = float(values[name])
@@ -163,6 +170,7 @@ def make_params(
     out = np.zeros(N_PARAMS, dtype=np.float64)
     out[P_U], out[P_RHO], out[P_CHORD], out[P_SPAN] = U, rho, chord, span
     out[P_PIVOT], out[P_CD0], out[P_CD90], out[P_NU] = pivot, cd0, cd90, nu
+    out[P_DEPTH] = depth
     return out
 
 
@@ -296,13 +304,17 @@ def added_mass_matrix(params, theta, out9):
 
 
 @njit(cache=True, inline="always")
-def write_planar_load(out6, span, fx, fy, mz):
-    """Write a strip-theory (per unit span) planar load times span."""
+def write_planar_load(out6, params, fx, fy, mz):
+    """Write a strip-theory (per unit span) planar load times span, acting ``depth``
+    below the sensor: its moment about the sensor is ``r x F`` with
+    ``r = (0, 0, depth)`` (the chordwise offset is in ``mz``), ``Mx = -depth Fy``,
+    ``My = depth Fx``."""
+    span, depth = params[P_SPAN], params[P_DEPTH]
     out6[L_FX] = fx * span
     out6[L_FY] = fy * span
     out6[L_FZ] = 0.0
-    out6[L_MX] = 0.0
-    out6[L_MY] = 0.0
+    out6[L_MX] = -depth * out6[L_FY]
+    out6[L_MY] = depth * out6[L_FX]
     out6[L_MZ] = mz * span
 
 
@@ -458,7 +470,7 @@ def theodorsen_step(state, params, kin, dt, out6):
     fx, fy = body_to_lab(n_c + n_nc, suction, kin[K_THETA])
     dx, dy = profile_drag(params, kin)
     mz = chord_station(params, 0.25) * n_c + noncirculatory_moment(params, kin, u_t, n_nc)
-    write_planar_load(out6, params[P_SPAN], fx + dx, fy + dy, mz)
+    write_planar_load(out6, params, fx + dx, fy + dy, mz)
 
 
 # --------------------------------------------------------------------------
@@ -538,7 +550,7 @@ def flat_plate_step(state, params, kin, dt, out6):
     state[FP_ALPHA] = alpha
     state[FP_CN] = cn
     state[FP_XCP] = xcp
-    write_planar_load(out6, params[P_SPAN], fx, fy, mz)
+    write_planar_load(out6, params, fx, fy, mz)
 
 
 # --------------------------------------------------------------------------

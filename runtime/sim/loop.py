@@ -14,7 +14,7 @@ from numba import njit
 
 from .. import kernel as K
 from . import hydro as H
-from .plant import (X_ACC, X_POS, X_VEL, encoder_reading, noise_rows, sensor_load, sensor_volts,
+from .plant import (X_ACC, X_POS, X_VEL, drive_command, encoder_reading, noise_rows, sensor_load, sensor_volts,
                     servo_step)
 
 HYDRO_IDS = {"theodorsen": 0, "flat_plate": 1, "none": 2}
@@ -65,14 +65,15 @@ def scratch_arrays(n_sub: int) -> tuple[np.ndarray, ...]:
 def run_steps(k0, k1, traj, mode, weight, passive, extra, sos, zi, limits, cmap, dt,
               bias_est, calib, cstate,
               ps, delay_buf, phi, gamma, omega, zeta, counts, payload, calib_inv, bias_true,
-              noise_table, noise_state, range_volts, lsb, n_sub, hydro_model, hs, hp, lab_prev,
+              noise_table, noise_state, range_volts, lsb, n_sub, hydro_model, hs, hp, load_prev,
               rec_load, rec_cmd, rec_meas, rec_vel, rec_acc, rec_mode, rec_hz, rec_volts,
               record, record_volts, status_out,
-              volts, scratch, fluid, lab, kin, load, hz, u, meas):
+              volts, scratch, fluid, sensed, kin, load, hz, u, meas):
     """Run steps [k0, k1); returns the index of the last step run (k1 - 1 unless a
     fault stopped it, in which case ``status_out[0]`` holds the status).
     Each step's sensor noise is a random block of ``noise_table`` (see plant.noise_rows);
-    the last nine arguments are :func:`scratch_arrays`."""
+    ``load_prev`` is the previous step's load in the sensor frame (the samples of a step
+    interpolate from it); the last nine arguments are :func:`scratch_arrays`."""
     D = delay_buf.shape[1]
     for k in range(k0, k1):
         # 1. servos follow the command issued D steps ago
@@ -87,23 +88,24 @@ def run_steps(k0, k1, traj, mode, weight, passive, extra, sos, zi, limits, cmap,
         # 2. the flow on the moving foil, 3. what the sensor reads
         kinematics(ps, kin)
         hydro_step(hydro_model, hs, hp, kin, dt, fluid)
-        sensor_load(fluid, ps, payload, lab)
-        sensor_volts(lab_prev, lab, ps[THETA, X_POS], calib_inv, bias_true,
+        sensor_load(fluid, ps, payload, sensed)
+        sensor_volts(load_prev, sensed, calib_inv, bias_true,
                      noise_rows(noise_table, noise_state, n_sub), range_volts, lsb, volts, scratch)
         for c in range(6):
-            lab_prev[c] = lab[c]
+            load_prev[c] = sensed[c]
         # 4. the controller, exactly as on the rig
         status = K.controller_step(k, volts, bias_est, calib, meas[THETA], traj, mode, weight,
                                    passive, extra, sos, zi, limits, cmap, dt, range_volts,
                                    cstate, load, hz)
-        for i in range(4):
-            delay_buf[i, slot] = cstate[i, K.S_X]
+        for i in range(4):  # what each drive gets: the counter's level (issue 13)
+            hz[i], u[i] = drive_command(hz[i], cmap, i)
+            delay_buf[i, slot] = u[i]
         if record:
             j = k
             for c in range(6):
                 rec_load[j, c] = load[c]
             for i in range(4):
-                rec_cmd[j, i] = cstate[i, K.S_X]
+                rec_cmd[j, i] = u[i]
                 rec_meas[j, i] = meas[i]
                 rec_vel[j, i] = cstate[i, K.S_V]
                 rec_acc[j, i] = cstate[i, K.S_A]

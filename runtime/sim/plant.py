@@ -11,10 +11,18 @@
   of its state-space model); its acceleration is the step mean (v1 - v0) / dt,
   free of the hold's per-step jumps (the sensor sees the payload's smooth
   inertia load, not a 1 kHz sawtooth sampled at its crest).
+- Command quantisation: each drive gets the counter output's frequency level
+  (100 MHz timebase, 2-tick steps; :mod:`cpsrecipe.resolution`), not the exact command.
 - Encoder quantisation (theta: 20,000 counts/rev, Table 1).
-- The payload below the sensor loads it with its own inertia (-m a) and weight
-  -- why the paper subtracts an in-air run and tares the sensor.
-- F/T sensor: the load in the sensor frame (rotating with theta) -> volts
+- The payload below the sensor (rig.Payload) loads it with its weight and its
+  inertia, -m a of its centre of mass -- the axes' accelerations plus, for a
+  centre of mass r off the theta axis, the centripetal m r thetadot^2 and
+  tangential m r thetaddot -- and the moments of both about the sensor
+  (-I_cm thetaddot about Z): why the paper subtracts an in-air run and tares
+  the sensor.  The flow's load arrives as hydro.py gives it, about the sensor
+  (its centre of pressure below it: Mx, My).
+- F/T sensor: the load in the sensor frame -- turning with theta, or the
+  lab's for a sensor fixed above the theta axis (rig.SensorMount) -> volts
   through the inverse calibration, + bias + white noise, clipped to the range
   and quantised to the DAQ's resolution, at the sensor rate.
 
@@ -30,11 +38,18 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ...rig import AXES, Rig
+from ... import resolution
+from ...rig import AXES, Rig, payload_mass
 
 GRAVITY = 9.80665
 # plant-state columns per axis
 X_POS, X_VEL, X_ACC = range(3)
+THETA = 3
+# payload vector (plant_params): the mass each axis carries (theta: its inertia about the
+# axis), the mass off the axis with its centre of mass (x, y along and across the chord,
+# z down from the sensor) and inertia about it, and 1.0 if the sensor turns with theta
+PL_MX, PL_MY, PL_MZ, PL_ITHETA, PL_MASS, PL_CX, PL_CY, PL_CZ, PL_ICM, PL_TURNS = range(10)
+N_PAYLOAD = 10
 
 
 @dataclass
@@ -47,7 +62,7 @@ class PlantParams:
     zeta: np.ndarray       # (4,)
     delay_steps: int       # pure delay in control steps (>= 1: a command acts from the next step)
     counts: np.ndarray     # (4,) encoder counts per rev (0: no encoder, perfect reading)
-    payload: np.ndarray    # (4,) payload mass X, Y, Z [kg] ... and inertia about Z [kg m^2]
+    payload: np.ndarray    # (N_PAYLOAD,) the payload and sensor mount, columns PL_*
     calib_inv: np.ndarray  # (6, 6) load -> volts
     bias: np.ndarray       # (6,) true no-load offset volts
     noise: float           # RMS volts
@@ -82,7 +97,7 @@ def plant_params(rig: Rig, calib: np.ndarray) -> PlantParams:
     omega = np.empty(4)
     zeta = np.empty(4)
     counts = np.zeros(4)
-    payload = np.empty(4)
+    payload = payload_vector(rig)
     # lag = transport (D steps, D - 1/2 effective with the hold) + servo group delay;
     # D is shared by the axes (one delay buffer), chosen for the median servo
     group_delay = [2 * rig.axes[a].servo.damping_ratio / (2 * math.pi * rig.axes[a].servo.bandwidth)
@@ -104,7 +119,6 @@ def plant_params(rig: Rig, calib: np.ndarray) -> PlantParams:
         omega[i], zeta[i] = w, z
         if ax.encoder is not None:
             counts[i] = ax.encoder.counts_per_rev  # per output revolution (assumed)
-        payload[i] = ax.physical_mass
     s = rig.ft_sensor
     n_sub = int(round(s.rate / rig.control_rate))
     return PlantParams(phi, gamma, omega, zeta, steps, counts, payload,
@@ -124,6 +138,19 @@ def servo_step(ps, u, phi, gamma, omega, zeta, dt):
         ps[i, X_ACC] = (vn - v) / dt
 
 
+_counter_hz = njit(cache=True, inline="always")(resolution.counter_hz)
+_TIMEBASE, _DUTY = resolution.COUNTER_TIMEBASE, resolution.DUTY_CYCLE
+
+
+@njit(cache=True, inline="always")
+def drive_command(hz, cmap, i):
+    """What axis ``i``'s drive is told for a pulse frequency ``hz``: the frequency the
+    counter makes (:func:`cpsrecipe.resolution.counter_hz`, as on the rig) and the
+    position it stands for on the command map ``cmap[i]`` = (p0, p1, f0, f1)."""
+    f = _counter_hz(hz, _TIMEBASE, _DUTY)
+    return f, cmap[i, 0] + (f - cmap[i, 2]) * (cmap[i, 1] - cmap[i, 0]) / (cmap[i, 3] - cmap[i, 2])
+
+
 @njit(cache=True, inline="always")
 def encoder_reading(x, counts):
     """What the encoder reports: the angle quantised to whole counts."""
@@ -133,37 +160,68 @@ def encoder_reading(x, counts):
     return math.floor(x / step + 0.5) * step
 
 
+def payload_vector(rig: Rig) -> np.ndarray:
+    """The plant's payload vector (columns ``PL_*``) of a rig (with any recipe's
+    payload and mount applied, rig.Rig.mounted); an older rig file's per-axis
+    physical_mass puts the payload's centre of mass on the theta axis."""
+    out = np.zeros(N_PAYLOAD)
+    out[PL_MX:PL_ITHETA + 1] = [payload_mass(rig, a) for a in AXES]
+    out[PL_ICM] = out[PL_ITHETA]
+    if rig.payload is not None:
+        out[PL_MASS] = rig.payload.mass
+        out[PL_CX:PL_CZ + 1] = rig.payload.centre_of_mass
+        out[PL_ICM] = rig.payload.inertia
+    out[PL_TURNS] = 1.0 if rig.sensor_mount.turns else 0.0
+    return out
+
+
 @njit(cache=True, inline="always")
 def sensor_load(fluid6, ps, payload, out6):
-    """Load the sensor carries (lab frame): fluid + weight - payload inertia."""
-    out6[0] = fluid6[0] - payload[0] * ps[0, X_ACC]
-    out6[1] = fluid6[1] - payload[1] * ps[1, X_ACC]
-    out6[2] = fluid6[2] - payload[2] * ps[2, X_ACC] + payload[2] * GRAVITY
-    out6[3] = fluid6[3]
-    out6[4] = fluid6[4]
-    out6[5] = fluid6[5] - payload[3] * ps[3, X_ACC]
+    """The load the sensor carries, in its own frame: the fluid's (lab frame, about the
+    sensor) + the payload's weight - its inertia, with their moments about the sensor.
+
+    The centre of mass is r = R(theta) (cx, cy) + cz z from the sensor; its acceleration
+    a_O + thetaddot z x r - thetadot^2 r (a_O the axes') gives the centripetal
+    m r thetadot^2 (outwards) and tangential -m r thetaddot; the moment is r x F of
+    weight and inertia, -I_cm thetaddot about Z (-(I_cm + m r^2) thetaddot in all)."""
+    c, s = math.cos(ps[THETA, X_POS]), math.sin(ps[THETA, X_POS])
+    w, alpha = ps[THETA, X_VEL], ps[THETA, X_ACC]
+    m, cz = payload[PL_MASS], payload[PL_CZ]
+    rx = c * payload[PL_CX] - s * payload[PL_CY]
+    ry = s * payload[PL_CX] + c * payload[PL_CY]
+    w2 = w * w
+    fx = m * (alpha * ry + w2 * rx) - payload[PL_MX] * ps[0, X_ACC]
+    fy = m * (w2 * ry - alpha * rx) - payload[PL_MY] * ps[1, X_ACC]
+    fz = payload[PL_MZ] * (GRAVITY - ps[2, X_ACC])
+    lx = fluid6[0] + fx
+    ly = fluid6[1] + fy
+    mx = fluid6[3] + ry * fz - cz * fy
+    my = fluid6[4] + cz * fx - rx * fz
+    out6[2] = fluid6[2] + fz
+    out6[5] = fluid6[5] + rx * fy - ry * fx - payload[PL_ICM] * alpha
+    if payload[PL_TURNS] != 0.0:  # lab -> sensor frame: rotate by -theta about Z
+        out6[0], out6[1] = c * lx + s * ly, c * ly - s * lx
+        out6[3], out6[4] = c * mx + s * my, c * my - s * mx
+    else:  # fixed in the lab: the lab frame
+        out6[0], out6[1], out6[3], out6[4] = lx, ly, mx, my
 
 
 @njit(cache=True, inline="always")
-def sensor_volts(lab_prev, lab_now, theta, calib_inv, bias, noise_sub, range_volts, lsb, out_sub,
-                 f):
-    """Volts of the ``n_sub`` sensor samples of one step: the load interpolated over
-    the step, rotated into the sensor frame, inverse-calibrated, biased, plus the
-    white noise ``noise_sub`` (n_sub, 6) volts, clipped and rounded to the DAQ's
-    nearest code.  ``f`` is a (2, 6) scratch array (no allocation per step).
+def sensor_volts(load_prev, load_now, calib_inv, bias, noise_sub, range_volts, lsb, out_sub, f):
+    """Volts of the ``n_sub`` sensor samples of one step: the sensor-frame load
+    interpolated over the step, inverse-calibrated, biased, plus the white noise
+    ``noise_sub`` (n_sub, 6) volts, clipped and rounded to the DAQ's nearest code.
+    ``f`` is a (2, 6) scratch array (no allocation per step).
 
-    Rotation and calibration are linear, so they are applied to the step's two
-    end loads and the samples interpolate the volts (2 instead of n_sub 6x6
-    products); the samples then run over the six channels, contiguous in
-    memory, which the compiler vectorises."""
+    Calibration is linear, so it is applied to the step's two end loads and the
+    samples interpolate the volts (2 instead of n_sub 6x6 products); the samples
+    then run over the six channels, contiguous in memory, which the compiler
+    vectorises."""
     n = out_sub.shape[0]
-    c, s = math.cos(theta), math.sin(theta)
-    # lab -> sensor frame: rotate by -theta about Z, at both ends of the step
-    p0, p1 = c * lab_prev[0] + s * lab_prev[1], -s * lab_prev[0] + c * lab_prev[1]
-    p3, p4 = c * lab_prev[3] + s * lab_prev[4], -s * lab_prev[3] + c * lab_prev[4]
-    q0, q1 = c * lab_now[0] + s * lab_now[1], -s * lab_now[0] + c * lab_now[1]
-    q3, q4 = c * lab_now[3] + s * lab_now[4], -s * lab_now[3] + c * lab_now[4]
-    p2, p5, q2, q5 = lab_prev[2], lab_prev[5], lab_now[2], lab_now[5]
+    p0, p1, p2, p3, p4, p5 = (load_prev[0], load_prev[1], load_prev[2], load_prev[3],
+                              load_prev[4], load_prev[5])
+    q0, q1, q2, q3, q4, q5 = (load_now[0], load_now[1], load_now[2], load_now[3], load_now[4],
+                              load_now[5])
     for r in range(6):
         a = calib_inv[r]
         v0 = a[0] * p0 + a[1] * p1 + a[2] * p2 + a[3] * p3 + a[4] * p4 + a[5] * p5
