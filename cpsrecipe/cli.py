@@ -120,7 +120,7 @@ def compile_cmd(recipe: Path = typer.Argument(..., help="recipe file"),
         rel = os.path.relpath(recipe.resolve(), output.resolve().parent)
         trials = trials.model_copy(update={"recipe_file": rel, "overrides": list(set_ or [])})
         write_atomic(output, dump_trials(trials, "json" if output.suffix == ".json" else "yaml"))
-    print_summary(trials, output)
+    print_summary(trials, output, rig=loaded.rig)
 
 
 @app.command()
@@ -182,7 +182,11 @@ def run(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml
                                                      "'local' for a LocalCluster"),
         log: str = typer.Option("auto", "--log",
                                 help="full (4 kHz raw volts too) or control; auto: full on the "
-                                     "rig, control on the sim")):
+                                     "rig, control on the sim"),
+        drive_ranges: Optional[List[str]] = typer.Option(
+            None, "--drive-ranges", help="daq: the command range each drive is set to, e.g. "
+            "theta=pitch (required for every axis with named ranges; checked against the "
+            "trials')")):
     """Run a recipe's trials on a backend; results go to results/<recipe>-<UTC time>.h5."""
     if output is not None and resume is not None:
         raise InputError("give either -o or --resume, not both", key="-o")
@@ -202,7 +206,7 @@ def run(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml
 
             check_output(output, folder_must_exist=False)
         _run(source, backend, device, trials, set_, output, seed, resume, workers, scheduler,
-             log, pool)
+             log, pool, drive_ranges=drive_ranges)
     except BaseException:
         if pool is not None:
             pool.close(cancel=True)
@@ -210,7 +214,7 @@ def run(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml
 
 
 def _run(source, backend, device, trials, set_, output, seed, resume, workers, scheduler, log,
-         pool) -> None:
+         pool, drive_ranges=None) -> None:
     from .runtime.process import settle_for_run
     from .runtime.progress import run_with_progress
     from .runtime.runner import run_source
@@ -229,6 +233,10 @@ def _run(source, backend, device, trials, set_, output, seed, resume, workers, s
 
         device = device or src.rig.wiring.device
         control_dir = (output or resume or Path("results") / "x").parent
+        from .runtime.daq.drive_ranges import check_drive_ranges
+
+        check_drive_ranges(src.trials.command_ranges, src.rig, drive_ranges,
+                           emulated=device == "emulated")
         preflight(src.rig, device, control_dir)  # no results file before the rig can run
         options = {"backend_options": {"control_dir": control_dir, "report": _err}}
     settle_for_run()

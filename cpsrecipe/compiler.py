@@ -16,7 +16,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from . import envelope, units
+from . import command_ranges, envelope, units
 from .errors import InputError, InputErrors, close_matches
 from .expressions import CONSTANTS, FUNCTIONS, ExpressionError, evaluate, names_in
 from .recipe import AxisModes, Range, Recipe
@@ -304,6 +304,11 @@ class _Compiler:
 
     # --- the whole trial list ----------------------------------------------------------
     def compile(self) -> list[Trial]:
+        # the rig as the recipe drives it: each axis over its selected command range
+        self.command_ranges, problems = command_ranges.selected_ranges(self.recipe, self.rig)
+        for path, text in problems:
+            self.error(path, text)
+        self.full_rig, self.rig = self.rig, self.rig.driven(self.command_ranges)
         r, rig = self.recipe, self.rig
         if self.build_namespace() is None or self.errors:
             return []
@@ -340,7 +345,10 @@ class _Compiler:
         if self.errors or timing is None or len(axis_cols) < len(AXES):
             return []
         trials = self.trials(axis_cols, timing, piv_cols)
-        violations, use = envelope.assess(trials, r, rig)  # every trial at once
+        ctx = envelope.Context(trials, r, rig)  # every trial at once
+        violations, use = envelope.assess(ctx, r, rig, rules=envelope.RULES + (
+            command_ranges.resolution_rule(self.full_rig, self.command_ranges),))
+        command_ranges.resolution_usage(ctx, use)
         seen: dict[tuple, list[tuple[str, str]]] = {}  # repeats of one condition violate alike
         for v in violations:  # one line for the repeats of a condition
             trial = trials[v.trial]
@@ -625,6 +633,7 @@ def compile_recipe(recipe: Recipe, rig: Rig, *, recipe_sha256: str = "",
                    rig_sha256: str = "") -> TrialList:
     """Compile ``recipe`` for ``rig``; raise :class:`InputErrors` listing every problem."""
     c = _Compiler(recipe, rig)
+    c.command_ranges = {}
     try:
         with _no_cycle_collection():
             trials = c.compile()

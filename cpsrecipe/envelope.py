@@ -726,11 +726,11 @@ RULES: tuple[Rule, ...] = (
 )
 
 
-def assess(trials: Trial | Sequence[Trial], recipe: Recipe, rig: Rig,
+def assess(trials: "Trial | Sequence[Trial] | Context", recipe: Recipe, rig: Rig,
            rules=RULES) -> tuple[list[Violation], list[dict[str, dict[str, float]]]]:
     """Every violation of every rule for one trial or a batch -- in trial order, then in
     the order of ``rules`` -- and the peak usage of each trial (a list, one per trial)."""
-    ctx = Context(trials, recipe, rig)
+    ctx = trials if isinstance(trials, Context) else Context(trials, recipe, rig)
     found = [(v.trial, r, n, v) for r, rule in enumerate(rules)
              for n, v in enumerate(rule(ctx))]
     found.sort(key=lambda item: item[:3])

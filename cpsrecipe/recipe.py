@@ -186,6 +186,9 @@ class AxisModes(Strict):
     passive: Optional[Passive] = None
     locked: Optional[Locked] = None
     switches: list[ModeSwitch] = Field(default_factory=list)
+    command_range: Optional[str] = Field(
+        None, description="the rig file's named command range to drive this axis over "
+        "(default: the rig's default range); cps run --backend daq checks the drive is set to it")
 
     @model_validator(mode="before")
     @classmethod
@@ -270,6 +273,10 @@ class Recipe(Strict):
     axes: dict[AxisName, AxisSpec]
     piv: Optional[Piv] = None
     simulation: Simulation = Simulation()
+    payload: Optional[Payload] = Field(None, description="what hangs below the F/T sensor with "
+                                       "this recipe's model; replaces the rig's payload")
+    sensor_mount: Optional[SensorMount] = Field(None, description="where the F/T sensor sits; "
+                                                "the keys given replace the rig's")
     source: SourceMap = Field(default_factory=SourceMap, exclude=True,
                               description="where each key is (filled by the loader)")
 
@@ -293,7 +300,3 @@ class Recipe(Strict):
 
 __all__ = ["Recipe", "AxisModes", "Passive", "ModeSwitch", "Locked", "Range", "Sweep",
            "LOAD_CHANNELS"]
-    payload: Optional[Payload] = Field(None, description="what hangs below the F/T sensor with "
-                                       "this recipe's model; replaces the rig's payload")
-    sensor_mount: Optional[SensorMount] = Field(None, description="where the F/T sensor sits; "
-                                                "the keys given replace the rig's")

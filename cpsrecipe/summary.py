@@ -10,7 +10,7 @@ from rich.table import Table
 
 from .trials import TrialList
 
-QUANTITIES = ("position", "speed", "acceleration", "command", "mass")
+QUANTITIES = ("position", "speed", "acceleration", "command", "resolution", "mass")
 
 
 def hms(seconds: float) -> str:
@@ -40,7 +40,7 @@ def usage_table(trials: TrialList) -> Table:
 
 
 def print_summary(trials: TrialList, output: Optional[Path] = None,
-                  console: Optional[Console] = None) -> None:
+                  console: Optional[Console] = None, rig=None) -> None:
     console = console or Console(highlight=False, soft_wrap=True)
     modes = {}
     for t in trials.trials:
@@ -52,3 +52,9 @@ def print_summary(trials: TrialList, output: Optional[Path] = None,
                   + (f" -> {output}" if output else ""))
     console.print("modes: " + ", ".join(f"{a} {'/'.join(sorted(m))}" for a, m in modes.items()))
     console.print(usage_table(trials))
+    if rig is not None:
+        from .command_ranges import range_report
+
+        console.print("command resolution (one counter level; issue 13):")
+        for text in range_report(rig, trials.command_ranges, trials.usage()):
+            console.print(f"  {text}")

@@ -188,13 +188,6 @@ class TrialList(Frozen):
     control_rate: float
     recipe_file: str = Field("", description="the recipe, relative to this trial list's folder")
     overrides: list[str] = Field(default_factory=list, description="--set options used")
-    trials: list[Trial]
-
-    @property
-    def total_time(self) -> float:
-        return float(sum(t.timeline.total for t in self.trials))
-
-    def usage(self) -> dict[str, dict[str, float]]:
     # axis -> the rig file's named command range each axis is driven over (issue 13);
     # empty, and not written, for a rig without named ranges
     command_ranges: dict[str, str] = Field(default_factory=dict, exclude_if=lambda v: not v)
@@ -202,6 +195,13 @@ class TrialList(Frozen):
     # written only when not "turning", so older trial lists read as before
     sensor_mount: Literal["turning", "fixed"] = Field("turning",
                                                       exclude_if=lambda v: v == "turning")
+    trials: list[Trial]
+
+    @property
+    def total_time(self) -> float:
+        return float(sum(t.timeline.total for t in self.trials))
+
+    def usage(self) -> dict[str, dict[str, float]]:
         """Peak usage per axis and quantity over all trials (fraction of the limit)."""
         out: dict[str, dict[str, float]] = {}
         for trial in self.trials:

@@ -6,8 +6,8 @@
 # Fig. 10 (f_orb = 0.40 Hz, lambda = 2.51, theta0 = 8 deg).
 #
 # theta turns one revolution per orbit, so the number of orbits is bounded by the rig's
-# theta command range (+-16 rev, itself assumed in the rig file): 15 orbits (assumed)
-# end at theta = 15 rev, one revolution inside the range.  The sensor cable does not
+# theta command range (continuous: +-16 rev, itself assumed in the rig file): 15 orbits
+# (assumed) end inside the range.  The sensor cable does not
 # wind (section 4.2), but the runtime must unwind theta after the trial.
 recipe: vawt
 description: VAWT blade surrogate, X-Y orbit with phase-locked blade pitch (paper section 4.2)
@@ -39,6 +39,9 @@ axes:
   Z: locked                    # section 4.2
   theta:
     # Theta = psi + theta0 sin(psi) (eq. 21), psi the orbital phase
+    # ~13 turns: the rig file's +-16 rev range (the drive set to it: --drive-ranges
+    # theta=continuous), whose counter steps are 1.4-2.6 deg over these positions
+    command_range: continuous
     active:
       trajectory: expression
       # eq. 21, Theta = psi + theta0 sin(psi), with the paper's Theta positive in the orbit's

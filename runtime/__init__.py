@@ -21,6 +21,11 @@ def _cache_dir() -> str:
     for path in sorted(here.rglob("*.py")):
         digest.update(path.relative_to(here).as_posix().encode())
         digest.update(path.read_bytes())
+    # compiled into the sim's loop from the compiler's side: the counter's quantisation
+    import sys as _sys
+
+    quantisation = _Path(_sys.modules["cpsrecipe"].__file__).resolve().parent / "resolution.py"
+    digest.update(quantisation.read_bytes() if quantisation.is_file() else b"")
     base = _Path(_os.environ.get("XDG_CACHE_HOME") or _Path.home() / ".cache")
     return str(base / "cps" / "numba" / digest.hexdigest()[:16])
 

@@ -56,7 +56,7 @@ def preflight(trials: TrialList, *, recipe_path: Optional[Path] = None, rig=None
         from ..loading import load
 
         loaded = load(recipe_path, trials.overrides)
-        rig, rig_dir = loaded.rig, loaded.rig_path.parent
+        rig, rig_dir = loaded.rig.driven(trials.command_ranges), loaded.rig_path.parent
     backend = make_backend("sim", rig, Path(rig_dir), seed=seed, device="sim", noise=False)
     report = PreflightReport()
     where = f"{recipe_path}: " if recipe_path else ""

@@ -61,9 +61,9 @@ def run_source(path: Path, overrides=()) -> RunSource:
     from ..yamlsource import parse_yaml
 
     if not is_trial_list(path):
-        loaded, trials = compile_file(path, overrides)
-        return RunSource(trials, loaded.recipe_text, loaded.rig_text, loaded.rig,
-                         loaded.rig_path.parent)
+        loaded, trials = compile_file(path, overrides)  # each axis over its command range:
+        return RunSource(trials, loaded.recipe_text, loaded.rig_text,
+                         loaded.rig.driven(trials.command_ranges), loaded.rig_path.parent)
     if overrides:
         raise InputError("--set applies to recipes; recompile the trial list instead", key="--set")
     data, source = parse_yaml(read_text(path, "trial list"), file=str(path))
@@ -82,7 +82,8 @@ def run_source(path: Path, overrides=()) -> RunSource:
         raise InputError(f"{recipe_path} or its rig changed since this trial list was compiled; "
                          "recompile it", key="recipe_sha256",
                          location=source.locate(("recipe_sha256",)))
-    return RunSource(trials, loaded.recipe_text, loaded.rig_text, loaded.rig, loaded.rig_path.parent)
+    return RunSource(trials, loaded.recipe_text, loaded.rig_text,
+                     loaded.rig.driven(trials.command_ranges), loaded.rig_path.parent)
 
 
 def default_path(results_dir: Path, recipe: str, now: Optional[datetime] = None) -> Path:

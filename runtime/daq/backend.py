@@ -10,7 +10,8 @@ machine.  Each control step (paced by the hardware-timed F/T acquisition):
 2. read the encoder;
 3. one call of the shared controller kernel (``Controller.step``);
 4. refuse a Z command that moves while the brake is engaged;
-5. retune each axis's pulse train (the coerced frequency is recorded);
+5. retune each axis's pulse train (the coerced frequency is recorded, and as the
+   command the position it stands for: what the drive is told);
 6. record, time, fire a due PIV trigger, check the stop requests.
 
 Safety: the wiring is checked before anything moves; Ctrl-C once = safe stop
@@ -118,6 +119,7 @@ class DaqBackend:
         self.n_sub = int(round(rig.ft_sensor.rate / rig.control_rate))
         self.ai_rate = float(rig.ft_sensor.rate)
         self.limits, self.cmap = rig_arrays(rig)
+        self.position_per_hz = (self.cmap[:, 1] - self.cmap[:, 0]) / (self.cmap[:, 3] - self.cmap[:, 2])
         self.max_acc = np.array([rig.axes[a].max_acceleration for a in AXES])
         self.home_pos = np.array([rig.axes[a].home for a in AXES])
         self.commands = self.home_pos.copy()      # what the drives are told (positions)
@@ -513,7 +515,9 @@ class DaqBackend:
                             kernel_detail = _kernel_detail(status, k, vs, state, self.rig)
                         t_done = perf()
                         load[r] = load_row
-                        cmd[r] = state[:, K.S_X]
+                        # the command as the drives get it: the position of each counter's level
+                        np.multiply(hz[r] - self.cmap[:, 2], self.position_per_hz, out=cmd[r])
+                        cmd[r] += self.cmap[:, 0]
                         vel[r] = state[:, K.S_V]
                         acc[r] = state[:, K.S_A]
                         mode[r] = plan.mode[k]

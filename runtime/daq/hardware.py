@@ -19,6 +19,8 @@ from typing import Callable, Optional, Protocol
 
 import numpy as np
 
+from ... import resolution
+
 # --- errors any implementation raises --------------------------------------------------------
 
 
@@ -114,10 +116,10 @@ class RigIO:
 
 # --- pure logic shared by every implementation ------------------------------------------------
 
-COUNTER_TIMEBASE = 100e6          # X Series counters: 100 MHz timebase
+COUNTER_TIMEBASE = resolution.COUNTER_TIMEBASE   # X Series counters: 100 MHz timebase
 FREQOUT_TIMEBASES = (20e6, 10e6, 100e3)   # X Series frequency generator: timebase / N, N = 1..16
 FREQOUT_DIVISORS = range(1, 17)
-DUTY_CYCLE = 0.5
+DUTY_CYCLE = resolution.DUTY_CYCLE
 
 
 def frequency_of(cmap_row: np.ndarray, x: float) -> float:
@@ -135,14 +137,11 @@ def position_of(cmap_row: np.ndarray, hz: float) -> float:
 
 
 def coerce_counter_hz(hz: float, timebase: float = COUNTER_TIMEBASE, duty: float = DUTY_CYCLE) -> float:
-    """The frequency a counter really makes: high and low times are whole timebase ticks
-    (at least 2 each), so f = timebase / (high + low)."""
+    """The frequency a counter really makes (:func:`cpsrecipe.resolution.counter_hz`, the
+    one quantisation the simulator uses too), refusing a frequency that is not > 0."""
     if not hz > 0:
         raise ValueError(f"pulse frequency must be > 0, got {hz!r}")
-    period = timebase / hz
-    high = max(int(round(period * duty)), 2)
-    low = max(int(round(period * (1.0 - duty))), 2)
-    return timebase / (high + low)
+    return resolution.counter_hz(hz, timebase, duty)
 
 
 def freqout_frequencies() -> list[float]:
@@ -154,10 +153,7 @@ def command_resolution(cmap_row: np.ndarray, timebase: float = COUNTER_TIMEBASE)
     """Worst position step between adjacent counter frequencies over the map's range
     (at its highest frequency, where one tick matters most)."""
     p0, p1, f0, f1 = cmap_row
-    top = coerce_counter_hz(f1, timebase)
-    period_ticks = timebase / top
-    below = timebase / (period_ticks + 2)        # duty 0.5: the period moves by 2 ticks
-    return abs(top - below) * abs(p1 - p0) / (f1 - f0)
+    return float(resolution.position_step(cmap_row, p1, timebase))
 
 
 @dataclass
