@@ -285,8 +285,9 @@ class _Compiler:
         return cols
 
     def switch_columns(self, sw, axis: str, path: str, default_clock) -> dict[str, Any]:
-        cols: dict[str, Any] = {"blend": self.resolve(sw.blend, units.TIME, f"{path}.blend")}
-        self.positive(cols["blend"], f"{path}.blend", "blend", allow_zero=True)
+        key = f"{path}.{sw.blend_key}"
+        cols: dict[str, Any] = {"blend": self.resolve(sw.blend_time, units.TIME, key)}
+        self.positive(cols["blend"], key, "blend", allow_zero=True)
         if sw.time is not None:
             cols["time"] = self.resolve(sw.time, units.TIME, f"{path}.time")
         else:
@@ -583,7 +584,8 @@ class _Compiler:
         for sw, c in zip(spec.switches, cols):
             time, clock, phase = ((c[k].tolist() if k in c else [None] * n)
                                   for k in ("time", "clock", "phase"))
-            per_switch.append([SwitchPlan.trusted(to=sw.to, blend=b, time=t, clock=k, phase=p)
+            per_switch.append([SwitchPlan.trusted(to=sw.to, blend=b, blend_shape=sw.blend_shape,
+                                                  time=t, clock=k, phase=p)
                                for b, t, k, p in zip(c["blend"].tolist(), time, clock, phase)])
         return [list(per) for per in zip(*per_switch)] if per_switch else [[] for _ in range(n)]
 

@@ -160,16 +160,38 @@ class Locked(Strict):
     at: Value = 0.0
 
 
+class Blend(Strict):
+    """A passive -> active blend: its length and smoothstep (``cubic`` is eq. 18;
+    ``quintic`` also starts and ends without an acceleration step)."""
+
+    time: Value
+    shape: Literal["cubic", "quintic"] = "cubic"
+
+
 class ModeSwitch(Strict):
     """Switch to mode ``to`` at phase ``at`` of the cycle clock ``clock`` (every
     cycle), or once at ``time`` (s into the motion).  Passive -> active blends
-    with the cubic smoothstep over ``blend`` (section 4.1.2)."""
+    over ``blend``: a time (the cubic smoothstep of section 4.1.2) or
+    ``{time, shape: cubic|quintic}``."""
 
     to: Mode
     clock: Optional[Value] = None
     at: Optional[Value] = None
     time: Optional[Value] = None
-    blend: Value = 0.0
+    blend: Union[Blend, Value] = 0.0
+
+    @property
+    def blend_time(self):
+        return self.blend.time if isinstance(self.blend, Blend) else self.blend
+
+    @property
+    def blend_key(self) -> str:
+        """The key path of the blend time, from the switch."""
+        return "blend.time" if isinstance(self.blend, Blend) else "blend"
+
+    @property
+    def blend_shape(self) -> str:
+        return self.blend.shape if isinstance(self.blend, Blend) else "cubic"
 
     @model_validator(mode="after")
     def _trigger(self):

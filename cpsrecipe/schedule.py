@@ -24,6 +24,7 @@ class ModeEvent:
     to: str             # the new mode
     blend: float        # smoothstep blend (s), passive -> active only
     index: int          # which entry of the axis's ``switches`` list
+    shape: str = "cubic"    # the blend's smoothstep: cubic (eq. 18) or quintic
 
 
 def mode_events(plan: AxisPlan, duration: float, end: float | None = None) -> list[ModeEvent]:
@@ -35,20 +36,43 @@ def mode_events(plan: AxisPlan, duration: float, end: float | None = None) -> li
     for i, sw in enumerate(plan.switches):
         if sw.time is not None:
             if 0.0 <= sw.time < end:
-                events.append(ModeEvent(sw.time, sw.to, sw.blend, i))
+                events.append(ModeEvent(sw.time, sw.to, sw.blend, i, sw.blend_shape))
             continue
         period = 1.0 / sw.clock
         first = (math.fmod(sw.phase, 2 * math.pi) % (2 * math.pi)) / (2 * math.pi) * period
         n = int(math.ceil((duration - first) / period - PHASE_EPS)) if duration > first else 0
-        events.extend(ModeEvent(first + k * period, sw.to, sw.blend, i) for k in range(n))
+        events.extend(ModeEvent(first + k * period, sw.to, sw.blend, i, sw.blend_shape)
+                      for k in range(n))
     events.sort(key=lambda e: (e.tau, e.index))
     return events
 
 
-def smoothstep(s):
-    """w(s) = 3 s^2 - 2 s^3 on [0, 1] (section 4.1.2, eq. 18)."""
+BLEND_SHAPES = ("cubic", "quintic")
+
+
+def smoothstep(s, shape: str = "cubic"):
+    """The blend weight w(s) on [0, 1]: cubic w = 3 s^2 - 2 s^3 (section 4.1.2, eq. 18),
+    or quintic w = 10 s^3 - 15 s^4 + 6 s^5, whose w'' is also 0 at both ends."""
+    return smoothstep_derivatives(s, shape)[0]
+
+
+def smoothstep_derivatives(s, shape: str = "cubic"):
+    """(w, dw/ds, d2w/ds2) of :func:`smoothstep` at ``s`` (clipped to [0, 1]).
+
+    cubic: w' = 6 s (1 - s), w'' = 6 - 12 s (6 at s = 0: the acceleration steps as a
+    blend starts); quintic: w' = 30 s^2 (1 - s)^2, w'' = 60 s (1 - s)(1 - 2 s)."""
     s = np.clip(s, 0.0, 1.0)
-    return s * s * (3.0 - 2.0 * s)
+    if shape == "cubic":
+        return s * s * (3.0 - 2.0 * s), 6.0 * s * (1.0 - s), 6.0 - 12.0 * s
+    if shape == "quintic":
+        u = s * (1.0 - s)
+        return s ** 3 * (10.0 + s * (6.0 * s - 15.0)), 30.0 * u * u, 60.0 * u * (1.0 - 2.0 * s)
+    raise ValueError(f"unknown blend shape {shape!r} (one of {', '.join(BLEND_SHAPES)})")
+
+
+# max |w'(s)| and max |w''(s)| on [0, 1]: a blend of length T over a gap of e between the
+# active and the passive position adds up to BLEND_PEAKS[shape][1] e / T^2 of acceleration
+BLEND_PEAKS = {"cubic": (1.5, 6.0), "quintic": (1.875, 10.0 / math.sqrt(3.0))}
 
 
 @dataclass(frozen=True)
@@ -80,9 +104,10 @@ def mode_samples(plan: AxisPlan, tau: np.ndarray, duration: float,
             s = (tau - ev.tau) / ev.blend
             inside = after & (s < 1.0)
             si = np.clip(s[inside], 0.0, 1.0)
-            weight[inside] = smoothstep(si)
-            rate[inside] = 6.0 * si * (1.0 - si) / ev.blend               # w'(s) / T
-            rate2[inside] = (6.0 - 12.0 * si) / (ev.blend * ev.blend)     # w''(s) / T^2
+            w, dw, ddw = smoothstep_derivatives(si, ev.shape)
+            weight[inside] = w
+            rate[inside] = dw / ev.blend                     # w'(s) / T
+            rate2[inside] = ddw / (ev.blend * ev.blend)      # w''(s) / T^2
             weight[after & ~inside] = 1.0
             rate[after & ~inside] = rate2[after & ~inside] = 0.0
         elif ev.to == "active":

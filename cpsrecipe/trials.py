@@ -121,6 +121,9 @@ class PassivePlan(Frozen):
 class SwitchPlan(Frozen):
     to: Mode
     blend: float = 0.0
+    # the blend's smoothstep; written only when not the cubic of eq. 18, so trial lists
+    # without quintic blends read as before
+    blend_shape: Literal["cubic", "quintic"] = Field("cubic", exclude_if=lambda v: v == "cubic")
     time: Optional[float] = None
     clock: Optional[float] = None
     phase: Optional[float] = None

@@ -20,6 +20,18 @@
 #           stay near 75 deg and the 0.05 s blend back to 53 deg would need ~600 deg/s).
 #           omega_n dt = 2 pi 0.576 Hz x 1 ms = 0.0036, far below the 0.2 limit.
 #   b     = 0 (assumed): the paper gives no pitch damping; the fluid provides it.
+#
+# Blends (eq. 18 gives the smoothstep, not its length; assumed here): quintic
+# w = 10 s^3 - 15 s^4 + 6 s^5 rather than the paper's cubic, over 0.30 s back at phi = 3 pi/4
+# and 0.20 s at phi = 7 pi/4.  The command must stay inside the drive's 360 deg/s and
+# 10000 deg/s^2 at every sample (cps check --preflight), and the blend adds w''max e / T^2 of
+# acceleration for a gap e between the passive and the active pitch: the earlier 0.15 s
+# cubic commanded 18,500 deg/s^2 (185 %) and 347 deg/s (96 %) in the ramp-up cycles, where
+# the free pitch strays furthest from the growing sine; the cubic also steps the
+# acceleration by 6 e / T^2 as each blend starts, the quintic not at all.  The phi = 7 pi/4
+# blend must end before the motion does (45 deg = 0.217 s after the last one): 0.20 s; the
+# phi = 3 pi/4 blend has a 0.65 s active segment and takes 0.30 s.  Simulated peaks: 87 % of
+# the rated speed, 62 % of the acceleration (the active sine alone: 75 %, 10 %).
 recipe: eh-hybrid
 description: Active pitch with intra-cycle passive segments / passive heave energy harvester (paper section 4.1.2)
 rig: rigs/isu-4axis.yaml
@@ -34,9 +46,8 @@ params:
   f_n: 0.64 Hz                 # heave natural frequency (section 4.1.1)
   f_red: 0.144                 # section 4.1.1
   I_star: 1.0                  # assumed: passive pitch inertia ratio I / (0.5 rho c^4 s)
-  blend_time: 0.15 s           # assumed: smoothstep blend (eq. 18), 8.6 % of the 1.74 s cycle; 0.05 s
-                               # makes the blend back from the free pitch so sharp that the
-                               # simulated added-mass load saturates the F/T sensor (Fy)
+  blend_early: 0.30 s           # assumed: quintic blend back at phi = 3 pi/4 (see header)
+  blend_late: 0.20 s            # assumed: quintic blend back at phi = 7 pi/4, < 0.217 s (header)
 derive:
   f: f_red * U / chord                          # 0.576 Hz
   m: m_star * 0.5 * rho * chord**2 * span       # 9.29 kg
@@ -76,7 +87,7 @@ axes:
       on_limit: abort-trial
     switches:                  # phases of the pitch cycle (section 4.1.2, Fig. 9(b))
       - {to: passive, clock: f, at: 90 deg}                      # phi = pi/2
-      - {to: active,  clock: f, at: 135 deg, blend: blend_time}  # phi ~ 3 pi/4, blended
+      - {to: active,  clock: f, at: 135 deg, blend: {time: blend_early, shape: quintic}}  # phi ~ 3 pi/4
       - {to: passive, clock: f, at: 270 deg}                     # phi = 3 pi/2
-      - {to: active,  clock: f, at: 315 deg, blend: blend_time}  # phi ~ 7 pi/4, blended
+      - {to: active,  clock: f, at: 315 deg, blend: {time: blend_late, shape: quintic}}   # phi ~ 7 pi/4
 simulation: {hydro: flat_plate}   # large pitch angle (75 deg)

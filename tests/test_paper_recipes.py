@@ -201,9 +201,10 @@ def test_eh_hybrid_switching():
     theta = t.axes["theta"]
     assert theta.active == base.axes["theta"].active
     f = theta.active.params["frequency"]
-    got = [(s.to, round(math.degrees(s.phase), 9), s.clock, s.blend) for s in theta.switches]
-    assert got == [("passive", 90.0, f, 0.0), ("active", 135.0, f, 0.15),
-                   ("passive", 270.0, f, 0.0), ("active", 315.0, f, 0.15)]
+    got = [(s.to, round(math.degrees(s.phase), 9), s.clock, s.blend, s.blend_shape)
+           for s in theta.switches]   # quintic blends: see the recipe's header (issue 13)
+    assert got == [("passive", 90.0, f, 0.0, "cubic"), ("active", 135.0, f, 0.30, "quintic"),
+                   ("passive", 270.0, f, 0.0, "cubic"), ("active", 315.0, f, 0.20, "quintic")]
     # every cycle: active -> passive at pi/2 and 3 pi/2, back at 3 pi/4 and 7 pi/4
     events = mode_events(theta, t.timeline.duration)
     assert len(events) == 4 * round(t.timeline.duration * f)
