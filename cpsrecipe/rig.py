@@ -12,7 +12,7 @@ from typing import Annotated, Literal, Optional, Union
 import numpy as np
 from pydantic import Discriminator, Field, Tag, field_validator, model_validator
 
-from .fields import (must_be_positive, non_negative_fields, positive_fields, PositiveInt, Quantity,
+from .fields import (must_be_non_negative, must_be_positive, non_negative_fields, positive_fields, PositiveInt, Quantity,
                      Strict)
 from .units import (ACCELERATION, ANGLE, ANGULAR_ACCELERATION, ANGULAR_RATE, FORCE, FREQUENCY,
                     INERTIA, LENGTH, MASS, RATIO, SPEED, TIME, VOLTAGE, Dim)
@@ -464,6 +464,16 @@ class Rig(Strict):
             raise ValueError("control_rate must not exceed ft_sensor.rate")
         return v
 
+    @field_validator("payload")
+    @classmethod
+    def _payload_once(cls, v, info):
+        axes = info.data.get("axes") or {}
+        stated = [name for name, axis in axes.items() if axis.physical_mass is not None]
+        if v is not None and stated:
+            raise ValueError(f"give the payload or the axes' physical_mass, not both "
+                             f"(axes {', '.join(stated)} state the payload's mass again)")
+        return v
+
     @field_validator("axes")
     @classmethod
     def _all_axes(cls, v):
@@ -484,9 +494,6 @@ class Rig(Strict):
         if self.control_rate > self.ft_sensor.rate:
             raise ValueError("control_rate must not exceed ft_sensor.rate")
         stated = [name for name, axis in self.axes.items() if axis.physical_mass is not None]
-        if self.payload is not None and stated:
-            raise ValueError(f"give the payload or the axes' physical_mass, not both "
-                             f"(axes {', '.join(stated)} state the payload's mass again)")
         if self.payload is None and len(stated) < len(AXES):
             missing = [a for a in AXES if a not in stated]
             raise ValueError(f"give payload: {{mass, centre_of_mass, inertia}} (or, as older "

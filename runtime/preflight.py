@@ -32,6 +32,7 @@ from ..schedule import mode_samples
 from ..trials import Trial, TrialList
 from . import kernel as K
 from .backend import make_backend
+from .sensor_range import ChannelPeaks
 from .supervisor import Run, State, TrialOutcome, supervise
 
 MODE_NAMES = ("locked", "active", "passive")
@@ -64,6 +65,7 @@ class PreflightReport:
     violations: list[str] = field(default_factory=list)   # the lines to print, then a count
     trials: int = 0
     simulated_seconds: float = 0.0
+    channels: Optional[ChannelPeaks] = None   # the F/T channels' peak use (sensor_range)
 
 
 def _fmt(value: float, rotary: bool, kind: str) -> str:
@@ -86,7 +88,7 @@ def preflight(trials: TrialList, *, recipe_path: Optional[Path] = None, rig=None
         loaded = load(recipe_path, trials.overrides)
         rig, rig_dir = loaded.rig.driven(trials.command_ranges), loaded.rig_path.parent
     backend = make_backend("sim", rig, Path(rig_dir), seed=seed, device="sim", noise=False)
-    report = PreflightReport()
+    report = PreflightReport(channels=ChannelPeaks.for_rig(rig, Path(rig_dir)))
     queue = list(trials.trials)
     while queue:
         # each trial is assessed as it ends and its samples dropped: memory stays one trial's
@@ -123,6 +125,8 @@ def _assess(out: TrialOutcome, rig, report: PreflightReport) -> None:
         peak, texts = _axis_check(trial, name, seg.data, i, rig, out)
         report.peaks.append(peak)
         found += texts
+    if report.channels is not None:
+        found += report.channels.check(out)
     report.problems += [(trial.id, trial.label, text) for text in found]
 
 
@@ -242,4 +246,6 @@ def summary_lines(report: PreflightReport, rig) -> list[str]:
             f"({100 * fast.speed / axis.max_speed:.0f} % of the limit, trial {fast.trial}), "
             f"acceleration {_fmt(hard.acceleration, rotary, 'acceleration')} "
             f"({100 * hard.acceleration / axis.max_acceleration:.0f} %, trial {hard.trial})")
+    if report.channels is not None and report.trials:
+        lines += report.channels.summary()
     return lines
