@@ -296,6 +296,7 @@ def load(recipe_path: str | os.PathLike, overrides: list[str] | tuple[str, ...] 
             raise InputError(f"{exc.message}: {recipe.rig}", key="rig",
                              location=source.locate(("rig",))) from None
         raise
+    rig = rig.mounted(recipe.payload, recipe.sensor_mount)  # the recipe's model below the sensor
     return Loaded(recipe, rig, path, rig_path, raw.decode("utf-8"), rig_text, tuple(overrides))
 
 
@@ -340,7 +341,6 @@ def check_output(path: Path, key: str = "-o", *, folder_must_exist: bool = True)
         resolved = str(Path(path).resolve())
     except (OSError, RuntimeError) as exc:  # symlink loops
         raise InputError(f"cannot resolve output path: {exc}", key=key, location=where) from None
-    rig = rig.mounted(recipe.payload, recipe.sensor_mount)  # the recipe's model below the sensor
     for system in SYSTEM_FOLDERS:
         if resolved == system or resolved.startswith(system + "/"):
             raise InputError(f"output path is inside {system}, a system folder", key=key,
