@@ -1,8 +1,21 @@
-"""The progress display of ``cps run``: trial k/N, the supervisor's state, ETA."""
+"""The progress display of ``cps run``: trial k/N, the supervisor's state, ETA.
+
+On a terminal, a rich progress bar.  Without one (a batch queue, a CI log, a
+pipe) the same facts as lines on stderr, ``cps: trial 0003 RUNNING (3/42 done,
+0:00:04 elapsed, ETA 0:00:51)``: each state change of the first trial, then at
+most one line every :data:`LINE_EVERY_S` seconds, and the end.
+
+Before the first run after an install or an update of cps, numba compiles the
+simulator's loop (or the controller and the emulated rig) for this machine and
+caches it (``cpsrecipe.runtime`` names the folder): that run says so first
+instead of sitting silent, and says how long it took.
+"""
 
 from __future__ import annotations
 
 import sys
+import time
+from typing import Callable, TextIO
 
 from rich.console import Console
 from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
@@ -10,19 +23,102 @@ from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
 
 from .runner import RunReport, RunSource, run_trials
 
+#: without a terminal, at most one progress line this often [s] (after the first trial)
+LINE_EVERY_S = 5.0
+
+
+def _clock(seconds: float) -> str:
+    s = int(seconds)
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"
+
+
+class LineProgress:
+    """Progress as plain lines: the first trial's state changes, then one line every
+    ``every`` seconds at most, and the last one (``done == total``)."""
+
+    def __init__(self, stream: TextIO, every: float = LINE_EVERY_S,
+                 clock: Callable[[], float] = time.monotonic):
+        self.stream = stream
+        self.every = float(every)
+        self.clock = clock
+        self.start = clock()
+        self.last_line = -float("inf")
+        self.last_state = ""
+
+    def update(self, state: str, trial_id: str | None, done: int, total: int) -> None:
+        now = self.clock()
+        changed = state != self.last_state
+        self.last_state = state
+        if not ((changed and done == 0) or now - self.last_line >= self.every
+                or (total and done == total and changed)):
+            return
+        self.last_line = now
+        elapsed = now - self.start
+        what = f"trial {trial_id} {state}" if trial_id is not None else state
+        eta = f", ETA {_clock(elapsed / done * (total - done))}" if 0 < done < total else ""
+        self.stream.write(f"cps: {what} ({done}/{total} done, {_clock(elapsed)} elapsed{eta})\n")
+        self.stream.flush()
+
+
+def _compiled_functions(backend: str, device: str) -> list:
+    """The numba functions the run will call first, by backend."""
+    if backend == "sim":
+        from .sim import loop
+
+        return [loop.run_steps]
+    from . import kernel
+
+    out = [kernel.controller_step]
+    if device == "emulated":
+        from .daq import emulated
+
+        out.append(emulated.plant_step)
+    return out
+
+
+def cold_cache(backend: str, device: str) -> str | None:
+    """What numba has to compile for this run (its on-disk cache holds no machine code
+    for the current sources), or None when everything is cached.  Reads numba's own
+    cache index as numba does; if that cannot be read, says nothing (None)."""
+    try:
+        missing = [f for f in _compiled_functions(backend, device)
+                   if not f._cache._cache_file._load_index()]
+    except Exception:  # noqa: BLE001 - numba's cache internals: a hint, never a failure
+        return None
+    if not missing:
+        return None
+    if backend == "sim":
+        return "the simulator's loop"
+    return "the controller" + (" and the emulated rig" if device == "emulated" else "")
+
 
 def run_with_progress(src: RunSource, **options) -> RunReport:
     console = Console(stderr=True, highlight=False)
+    tty = sys.stderr.isatty()
+    backend, device = options.get("backend", "sim"), options.get("device", "sim")
+    compiling = cold_cache(backend, device)
+    t_compile = time.monotonic()
+    if compiling:
+        sys.stderr.write(f"cps: compiling {compiling} for this machine (the first run after an "
+                         f"install or update of cps: about 10-30 s; cached afterwards)...\n")
+        sys.stderr.flush()
+    lines = None if tty else LineProgress(sys.stderr)
     columns = (TextColumn("[bold]{task.fields[state]:<13}"), BarColumn(), MofNCompleteColumn(),
                TextColumn("trials"), TimeElapsedColumn(), TextColumn("ETA"),
                TimeRemainingColumn())
-    with Progress(*columns, console=console, transient=False,
-                  disable=not sys.stderr.isatty()) as progress:
+    with Progress(*columns, console=console, transient=False, disable=not tty) as progress:
         task = progress.add_task("run", total=None, state="HOMING")
 
         def on_state(state, trial, done, total):
+            nonlocal compiling
+            if compiling and state.value in ("MOVE_TO_START", "SAVE"):   # the first trial's turn
+                sys.stderr.write(f"cps: {compiling} compiled and cached "
+                                 f"({time.monotonic() - t_compile:.1f} s)\n")
+                compiling = None
             progress.update(task, total=total, completed=done,
                             state=state.value + (f" {trial.id}" if trial is not None else ""))
+            if lines is not None:
+                lines.update(state.value, trial.id if trial is not None else None, done, total)
 
         report = run_trials(src, on_state=on_state, **options)
         progress.update(task, completed=len(report.ran), state="DONE")
@@ -32,5 +128,5 @@ def run_with_progress(src: RunSource, **options) -> RunReport:
                   f"({statuses.count('complete')} complete, {statuses.count('aborted')} aborted, "
                   f"{statuses.count('faulted')} faulted), {len(report.skipped)} already complete; "
                   f"{report.simulated_seconds:.1f} s of trial time in {report.wall_seconds:.1f} s "
-                  f"wall ({speed:.0f}x real time)")
+                  f"wall ({speed:.0f}x real time)", soft_wrap=True)   # one line, any width
     return report

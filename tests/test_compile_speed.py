@@ -226,10 +226,7 @@ GOLDEN = sorted(p for p in (ROOT / "tests" / "golden").glob("*.yaml")
 
 @pytest.mark.parametrize("path", PAPER + GOLDEN, ids=[p.stem for p in PAPER + GOLDEN])
 def test_trusted_records_equal_validated_ones(path):
-    try:
-        _, trials = compile_file(path)
-    except Exception as exc:  # a recipe others are changing: nothing to compare here
-        pytest.skip(f"does not compile: {exc}")
+    _, trials = compile_file(path)     # a shipped recipe that stops compiling is a failure
     again = TrialList.model_validate(trials.model_dump())
     assert again == trials
     assert dump_trials(again) == dump_trials(trials)

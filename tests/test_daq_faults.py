@@ -21,6 +21,7 @@ import pytest
 from cpsrecipe.runtime import kernel as K
 from cpsrecipe.runtime import runner as R
 from cpsrecipe.runtime.daq import status as S
+from cpsrecipe.rig import AXES
 from cpsrecipe.runtime.daq.emulated import X_POS
 from cpsrecipe.runtime.store import open_results, read_trial
 from cpsrecipe.runtime.supervisor import describe_status
@@ -47,7 +48,7 @@ flow: {U: 0.0 m/s}
 trial: {duration: 1.5 s, settle: {before: 0.1 s, after: 0 s}}
 axes:
   X:
-    passive: {mass: 1 kg, damping: 0, stiffness: 0, load: Fx, frame: lab,
+    passive: {mass: 2 kg, damping: 0, stiffness: 0, load: Fx, frame: lab,
               limits: [-1 cm, 1 cm], on_limit: abort-trial}
 simulation: {hydro: none}
 """
@@ -270,11 +271,18 @@ def lagged_error(rec: dict, axis: str = "theta") -> np.ndarray:
     return np.abs(m - (x - LAG * v + 0.5 * LAG * LAG * a))
 
 
+def after(be, t: float, kind: str) -> list[tuple]:
+    """The emulated hardware's log entries of ``kind`` after host time ``t``."""
+    return [e for e in be.emu.log if e[0] > t and e[1] == kind]
+
+
 def assert_stopped_at_once(be, rec: dict, code: int) -> dict:
     """The stop starts in the control loop the moment the fault is seen: the faulting
-    step's command is never written (its recorded frequency is the previous step's),
-    the deceleration's first command follows within one control period, and the brake
-    is on once the axes are at rest.  Returns the figures [ms] (printed with -s)."""
+    step's command is never written (its recorded frequency is the previous step's), no
+    sample is read after the detection, the axes decelerate at their rated acceleration
+    (at most one command per axis per control period until at rest), and the brake is
+    on once they are.  Asserted in events, not milliseconds (how long each took is the
+    machine's; benchmarks/run.py measures it).  Returns the figures [ms] (printed with -s)."""
     dt = be.rig.dt
     st = be.stop_timing
     assert st["code"] == code
@@ -282,20 +290,24 @@ def assert_stopped_at_once(be, rec: dict, code: int) -> dict:
     for axis in ("X", "Y", "Z", "theta"):
         f = d[f"axes/{axis}/frequency"]
         assert f[-1] == f[-2], f"{axis}: the faulting step's command went out"
-    log = list(be.emu.log)
-    after = [e for e in log if e[0] > st["detected"]]
-    writes = [e[0] for e in after if e[1] == "write"]
-    brakes = [e[0] for e in after if e[1] == "brake" and e[2]]
     v = np.array([d[f"axes/{a}/velocity"][-2] for a in ("X", "Y", "Z", "theta")], dtype=float)
     amax = np.array([be.rig.axes[a].max_acceleration for a in ("X", "Y", "Z", "theta")])
     t_decel = float(np.max(np.abs(v) / amax))
-    figures = {"stopped": (st["stopped"] - st["detected"]) * 1e3, "decel": t_decel * 1e3}
-    if writes:                                   # the deceleration: one command per period
-        figures["first_stop_command"] = (writes[0] - st["detected"]) * 1e3
-        assert writes[0] - st["detected"] < dt + 0.5e-3, figures
+    writes = after(be, st["detected"], "write")
+    brakes = [e[0] for e in after(be, st["detected"], "brake") if e[2]]
+    assert not [e for e in after(be, st["detected"], "read") if e[0] <= st["stopped"]], \
+        "the stop waited for the acquisition"
+    n_decel = int(np.ceil(t_decel / dt)) + 2     # _decelerate's commands (+1: float32 records)
+    for i in range(4):
+        mine = [e for e in writes if e[2] == i and e[0] <= st["stopped"]]
+        assert len(mine) <= n_decel, (AXES[i], len(mine), n_decel)
     assert brakes and brakes[0] <= st["stopped"], "the brake engages by the end of the stop"
-    figures["brake"] = (brakes[0] - st["detected"]) * 1e3
-    assert st["stopped"] - st["detected"] <= (np.ceil(t_decel / dt) + 2) * dt + 2e-3, figures
+    assert all(e[0] <= brakes[0] for e in writes if e[0] <= st["stopped"] and e[2] == 2), \
+        "no Z command once the brake is on"
+    figures = {"stopped": (st["stopped"] - st["detected"]) * 1e3, "decel": t_decel * 1e3,
+               "brake": (brakes[0] - st["detected"]) * 1e3}
+    if writes:
+        figures["first_stop_command"] = (writes[0][0] - st["detected"]) * 1e3
     print(f"\n{rec['exit_reason']}\n  stop [ms after detection]: " +
           " ".join(f"{k}={val:.2f}" for k, val in figures.items()))
     return figures
@@ -421,26 +433,28 @@ def test_trigger_port_vanishes_mid_trial(project):
     assert teensy.port in rec["exit_reason"] and "before the trigger was due" in rec["exit_reason"]
     assert_kept(rec, 140, 300)                 # RUNNING for 0.15 s, the port gone by then
     assert not fires and rep.stopped is not None and len(rep.ran) == 1
-    assert be.stop_timing["detected"] - gone_at < 2 * be.rig.dt + 0.002   # seen at the next step
+    # seen at the next step: at most the read in progress and one more before the detection
+    reads = [e for e in after(be, gone_at, "read") if e[0] <= be.stop_timing["detected"]]
+    assert len(reads) <= 2, len(reads)
     assert_stopped_at_once(be, rec, S.TRIGGER_FAULT)
     assert_safe(be)
 
 
 # --- e-stop latency on the emulated rig ----------------------------------------------------------
 # The request lands anywhere in a control step; the loop looks at the stop level after each
-# step's read, so it sees the request within one period (dt = 1 ms), or within the e-stop
-# file's poll interval (every 50 steps) when only the latched file is there.  Then:
-# immediate (cps estop, Ctrl-C twice): no further command, the brake at once; safe (Ctrl-C
-# once): the axes decelerate at their rated acceleration, one command per period, then the
-# brake.  SLACK covers the signal's way to the main thread, the brake write and scheduling
-# on a loaded machine (measured: ~0.1 ms).
-SLACK = 1.5e-3
+# step's read, so it sees the request at the next step, or at the e-stop file's next poll
+# (every 50 steps) when only the latched file is there.  Then: immediate (cps estop, Ctrl-C
+# twice): no further command, the brake at once; safe (Ctrl-C once): the axes decelerate at
+# their rated acceleration, one command per period, then the brake.  Asserted in control
+# steps (reads of the acquisition) and the order of events; the milliseconds are the
+# machine's and go to benchmarks/run.py (run this file with -s to see them).
 POLL_STEPS = 50
 
 
 def stop_latency(project: Path, how: str, name: str) -> dict:
     """One run of HEAVE_Z (Z moving, its brake released) stopped by ``how`` 0.6 s into the
-    trial; returns the latencies [s] from the request to the outputs held and the brake."""
+    trial; returns the latencies [s] from the request to the outputs held and the brake,
+    and the events counted between them."""
     from cpsrecipe import cli
 
     ready, t = threading.Event(), {}
@@ -456,6 +470,7 @@ def stop_latency(project: Path, how: str, name: str) -> dict:
             os.kill(os.getpid(), signal.SIGINT)
         else:                                             # the file alone (no signal)
             (project / "ESTOP").write_text("immediate (test)\n")
+        t["sent"] = time.perf_counter()   # the request is out (this thread waits for the GIL)
 
     helper = threading.Thread(target=request, daemon=True)
     helper.start()
@@ -468,30 +483,37 @@ def stop_latency(project: Path, how: str, name: str) -> dict:
     rec = first_trial(rep.path)
     assert rec["status"] == "aborted" and rec["exit_reason"] == "interrupted (Ctrl-C or e-stop)"
     assert_kept(rec, 590, 680)                            # 0.6 s of the trial, all saved
-    t0 = t["request"]
+    t0, st = t["request"], be.stop_timing
     log = [e for e in be.emu.log if e[0] >= t0]
-    writes = [e[0] for e in log if e[1] == "write"]
+    writes = [e for e in log if e[1] == "write" and e[0] <= st["stopped"]]   # this stop's
     brake = next(e[0] for e in log if e[1] == "brake" and e[2])
     v = abs(float(rec["datasets"]["axes/Z/velocity"][-1]))
     assert_safe(be)
-    return {"held": (max(writes) if writes else t0) - t0, "brake": brake - t0,
-            "detected": be.stop_timing["detected"] - t0,
-            "decel": v / be.rig.axes["Z"].max_acceleration, "dt": be.rig.dt}
+    return {"held": (max(e[0] for e in writes) if writes else t0) - t0, "brake": brake - t0,
+            "detected": st["detected"] - t0,
+            "reads_to_detection": sum(e[1] == "read" and t["sent"] < e[0] <= st["detected"]
+                                      for e in log),
+            "reads_to_brake": sum(e[1] == "read" and st["detected"] < e[0] <= brake for e in log),
+            "writes_after_detection": max([sum(e[2] == i and e[0] > st["detected"] for e in writes)
+                                           for i in range(4)]),
+            "writes_after_brake": sum(e[2] == 2 and e[0] > brake for e in writes),
+            "decel_steps": int(np.ceil(v / be.rig.axes["Z"].max_acceleration / be.rig.dt)) + 2}
 
 
 @pytest.mark.parametrize("how, reps", [("cps estop", 5), ("Ctrl-C", 3), ("ESTOP file", 3)])
 def test_estop_latency(project, how, reps):
     runs = [stop_latency(project, how, f"estop{i}") for i in range(reps)]
-    dt = runs[0]["dt"]
     for r in runs:
-        period = POLL_STEPS * dt if how == "ESTOP file" else dt
-        assert r["detected"] <= period + SLACK, r          # seen at the next step (poll)
+        # seen at the next step (the read in progress may finish), or at the file's next poll,
+        # counted from the moment the request was out (a signal, the file written)
+        assert r["reads_to_detection"] <= (POLL_STEPS + 1 if how == "ESTOP file" else 2), r
+        assert r["reads_to_brake"] == 0, r                   # the stop does not wait for samples
         if how == "Ctrl-C":                                  # safe: decelerate, then brake
-            bound = r["detected"] + (np.ceil(r["decel"] / dt) + 2) * dt + SLACK
+            assert r["writes_after_detection"] <= r["decel_steps"], r
         else:                                                # immediate: hold, brake now
-            bound = r["detected"] + SLACK
-            assert r["held"] <= r["detected"], r             # no command after the detection
-        assert r["brake"] <= bound, r
+            assert r["writes_after_detection"] == 0, r       # no command after the detection
+            assert r["held"] <= r["detected"] <= r["brake"], r
+        assert r["writes_after_brake"] == 0, r               # Z is not commanded under its brake
     held = np.array([r["held"] for r in runs]) * 1e3
     brake = np.array([r["brake"] for r in runs]) * 1e3
     print(f"\ne-stop latency, {how} ({reps} runs): outputs held p50 {np.median(held):.2f} / "

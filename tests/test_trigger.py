@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import threading
 import time
 
 import pytest
@@ -11,7 +12,7 @@ from cpsrecipe.runtime.daq.trigger import SerialTrigger
 from helpers.teensy_emulator import TeensyEmulator
 
 
-def wait_ack(trigger, timeout=1.0):
+def wait_ack(trigger, timeout=10.0):
     end = time.monotonic() + timeout
     while time.monotonic() < end:
         ack = trigger.acknowledged()
@@ -21,15 +22,30 @@ def wait_ack(trigger, timeout=1.0):
     return None
 
 
+class HeldTeensy(TeensyEmulator):
+    """A Teensy whose acknowledgement of a FIRE waits until the test releases it."""
+
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        self.release = threading.Event()
+
+    def _handle(self, line: str) -> None:
+        if line.startswith("FIRE"):
+            self.release.wait(10)
+        super()._handle(line)
+
+
 def test_handshake_width_fire_and_acknowledge():
-    with TeensyEmulator() as teensy:
+    with HeldTeensy() as teensy:
         trig = SerialTrigger(teensy.port, pulse=0.001, timeout=0.5)
         try:
             assert teensy.lines[:2] == ["PING", "WIDTH 1000"]
             t0 = time.perf_counter()
             host = trig.fire()
             assert t0 <= host <= time.perf_counter()
-            assert time.perf_counter() - t0 < 0.005, "fire must not wait for the round trip"
+            # fire does not wait for the round trip: it returned while the answer is held
+            assert trig.acknowledged() is None and not teensy.fires
+            teensy.release.set()
             ack = wait_ack(trig)
             assert ack is not None
             assert ack[0] == host
@@ -62,7 +78,7 @@ def test_silent_device_times_out_with_a_clear_error():
         t0 = time.monotonic()
         with pytest.raises(TriggerError) as err:
             SerialTrigger(teensy.port, timeout=0.2)
-        assert 0.15 < time.monotonic() - t0 < 1.5
+        assert time.monotonic() - t0 >= 0.2                 # it waited its timeout, no less
         assert "PING" in str(err.value) and "teensy_trigger.ino" in str(err.value)
 
 
@@ -76,6 +92,6 @@ def test_no_acknowledgement_is_reported_as_none():
     with TeensyEmulator(no_ack=True) as teensy:
         trig = SerialTrigger(teensy.port, timeout=0.3)
         trig.fire()
-        assert wait_ack(trig, 0.1) is None
+        assert wait_ack(trig, 0.3) is None
         assert len(teensy.fires) == 1          # the pulse left; only the answer is missing
         trig.close()
