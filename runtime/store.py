@@ -89,6 +89,10 @@ __all__ = [
     "ResultsPermissionError",
     "RunLockedError",
     "open_results",
+    "read_root_attrs",
+    "inspect_run",
+    "unlinked_parts",
+    "RunState",
     "read_trial",
     "summarize",
     "verify",
@@ -1036,12 +1040,16 @@ def summarize(path: str | os.PathLike) -> dict[str, Any]:
                 raise ResultsError(f"{path}: /trials/{tid} is damaged: {_one_line(e)}") from None
             trials.append(summary)
         attrs = _decode_attrs(f.attrs)
+    unlinked = unlinked_parts(path, {t.id for t in trials}, read_data=False) \
+        if form == "linked" or not trials else {}
     return {
         "path": str(path),
         "form": form,
         "attrs": attrs,
         "trials": trials,
         "counts": dict(Counter(t.status for t in trials)),
+        "unlinked": unlinked,   # id -> status of parts written but not linked yet
+        "writing": writer_active(path),   # a cps run holds the run's lock now
     }
 
 
@@ -1068,8 +1076,47 @@ def _write_root_attrs(f: h5py.File, attrs: Mapping[str, Any]) -> None:
     _put_attrs(f.id, {k: _attr_for_group(v) for k, v in attrs.items()})
 
 
-def _inspect_part(part: Path, tid: str) -> str:
-    """Status of a part file, or ResultsError if it is not a whole part for ``tid``."""
+def _json_list(text: Any) -> list:
+    """A root attr holding a JSON list (``resumed``, ``stops``); [] if absent or damaged."""
+    try:
+        value = json.loads(text) if isinstance(text, str) else []
+    except ValueError:
+        return []
+    return value if isinstance(value, list) else []
+
+
+def _data_problem(g: h5py.Group) -> str | None:
+    """Read every chunk of every dataset below ``g`` (HDF5 checks each chunk's
+    fletcher32 as it reads it); the first failure, or None."""
+    names: list[str] = []
+    g.visititems(lambda name, obj: names.append(name) if isinstance(obj, h5py.Dataset) else None)
+    for name in names:
+        ds = g[name]
+        try:
+            if ds.chunks is None or ds.size == 0:
+                _read_dataset(ds)
+            else:
+                for sel in ds.iter_chunks():
+                    ds[sel]
+        except (OSError, ValueError, ResultsError) as e:
+            return f"{ds.name} fails its checksum or decompression ({_one_line(e)[:120]})"
+    return None
+
+
+def _trial_status(g: h5py.Group, where: str, tid: str, read_data: bool = True) -> str:
+    """Status of one whole trial group (data checksummed), else ResultsError."""
+    status = _decode(g.attrs.get("status"))
+    if status not in STATUSES:
+        raise ResultsError(f"{where}: /trials/{tid} has status {status!r}")
+    problem = _data_problem(g) if read_data else None
+    if problem is not None:
+        raise ResultsError(f"{where}: trial {tid} is damaged: {problem}")
+    return status
+
+
+def _inspect_part(part: Path, tid: str, read_data: bool = True) -> str:
+    """Status of a part file, or ResultsError if it is not a whole part for ``tid``
+    (with ``read_data`` every chunk is read: a part whose bytes were changed is not whole)."""
     if not part.exists():
         raise ResultsNotFoundError(
             f"{part}: part file of trial {tid} is missing (resume with drop_broken=True to re-run it)"
@@ -1082,14 +1129,116 @@ def _inspect_part(part: Path, tid: str) -> str:
         g = f.get(f"trials/{tid}")
         if not isinstance(g, h5py.Group):
             raise ResultsError(f"{part}: has no /trials/{tid} group")
-        status = _decode(g.attrs.get("status"))
-        if status not in STATUSES:
-            raise ResultsError(f"{part}: /trials/{tid} has status {status!r}")
-        return status
-    except OSError as e:
+        return _trial_status(g, str(part), tid, read_data)
+    except (OSError, RuntimeError, KeyError) as e:
         raise ResultsError(f"{part}: damaged part file: {_one_line(e)}") from None
     finally:
         f.close()
+
+
+@dataclass
+class RunState:
+    """A run file as ``resume`` finds it, read without writing anything
+    (:func:`inspect_run`)."""
+
+    path: Path
+    root: dict[str, Any]
+    statuses: dict[str, str]              # trials of the record, whole and checksummed
+    broken: dict[str, ResultsError]       # trials of the record that are not (missing, damaged)
+    unlinked: dict[str, str]              # whole parts written but not yet in the index
+    hard: list[str]                       # trials stored in the run file itself (consolidated)
+
+
+def read_root_attrs(path: str | os.PathLike) -> dict[str, Any]:
+    """The root attrs of a results file (format checked), nothing else read."""
+    path = Path(path)
+    f = _open_h5(path)
+    try:
+        _check_root(f, path)
+        return _decode_attrs(f.attrs)
+    except (OSError, RuntimeError, KeyError, ValueError, TypeError) as e:
+        if isinstance(e, ResultsError):
+            raise
+        raise ResultsError(f"{path}: damaged HDF5 file (metadata unreadable): {_one_line(e)}") from None
+    finally:
+        f.close()
+
+
+def unlinked_parts(path: str | os.PathLike, linked: set[str] | Any = (),
+                   read_data: bool = True) -> dict[str, str]:
+    """Whole part files in the parts folder that the index does not link yet (a run
+    killed between writing a part and rewriting its index): id -> status
+    (``read_data=False``: their data are not checksummed)."""
+    folder, out = parts_dir(path), {}
+    try:
+        names = sorted(os.listdir(folder))
+    except OSError:
+        return out
+    for name in names:
+        m = _PART_RE.match(name)
+        if m and m["id"] not in linked:
+            with suppress(ResultsError):
+                out[m["id"]] = _inspect_part(folder / name, m["id"], read_data)
+    return out
+
+
+def writer_active(path: str | os.PathLike) -> bool:
+    """Whether a process holds the writer lock of run ``path`` (a ``cps run`` going on)."""
+    if fcntl is None:  # pragma: no cover
+        return False
+    try:
+        fd = os.open(parts_dir(path) / ".lock", os.O_RDONLY)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    except OSError:  # pragma: no cover - filesystem without locks
+        return False
+    finally:
+        os.close(fd)
+    return False
+
+
+def inspect_run(path: str | os.PathLike) -> RunState:
+    """Everything :meth:`RunWriter.resume` needs to know, read-only: the root attrs,
+    each trial's status with its data checksummed, the broken trials, and the
+    whole parts not linked yet (adopted only when the run file is not consolidated)."""
+    path = Path(path)
+    f = _open_h5(path)
+    statuses: dict[str, str] = {}
+    broken: dict[str, ResultsError] = {}
+    try:
+        try:
+            _check_root(f, path)
+            root = _decode_attrs(f.attrs)
+            trials = f["trials"]
+            links = {tid: trials.get(tid, getlink=True) for tid in trials}
+            hard = [t for t, link in links.items() if isinstance(link, h5py.HardLink)]
+            for tid in hard:
+                try:
+                    statuses[tid] = _trial_status(trials[tid], str(path), tid)
+                except (ResultsError, OSError, RuntimeError, KeyError, TypeError) as e:
+                    broken[tid] = e if isinstance(e, ResultsError) else \
+                        ResultsError(f"{path}: trial {tid} is damaged: {_one_line(e)}")
+        except (OSError, RuntimeError, KeyError, ValueError, TypeError) as e:
+            if isinstance(e, ResultsError):
+                raise
+            raise ResultsError(f"{path}: damaged HDF5 file (metadata unreadable): {_one_line(e)}") from None
+    finally:
+        f.close()
+    for tid, link in links.items():
+        if isinstance(link, h5py.ExternalLink):
+            try:
+                statuses[tid] = _inspect_part(parts_dir(path) / f"{tid}.h5", tid)
+            except ResultsError as e:
+                broken[tid] = e
+        elif not isinstance(link, h5py.HardLink):
+            broken[tid] = ResultsError(f"{path}: /trials/{tid} is a {type(link).__name__}, "
+                                       "expected a part link")
+    unlinked = {} if hard else unlinked_parts(path, set(links))
+    return RunState(path, root, statuses, broken, unlinked, hard)
 
 
 class TrialPart(NamedTuple):
@@ -1231,6 +1380,7 @@ class RunWriter:
         #: copy each trial into the consolidated file as it is written (see the module doc)
         self.merge_as_written = False
         self._merged: _Merged | None = None
+        self._root_changed = False  # root attrs to write with the next index (or at close)
 
     @property
     def compression(self) -> dict:
@@ -1295,33 +1445,31 @@ class RunWriter:
 
     @classmethod
     def resume(cls, path: str | os.PathLike, *, drop_broken: bool = False,
-               durable: bool = True) -> "RunWriter":
+               durable: bool = True, state: "RunState | None" = None) -> "RunWriter":
         """Reopen a run (either form); root attrs and trials are kept.
 
-        Part files that were written whole but not yet linked (killed between
-        the two steps) are adopted. ``drop_broken``: forget trials whose part
-        file is missing or damaged (they can then be re-run) instead of raising.
+        Everything is checked before anything is written (:func:`inspect_run`, or
+        ``state`` from it): each trial's status and every chunk's checksum.  Part
+        files written whole but not yet linked (killed between the two steps) are
+        adopted when they pass; ``drop_broken``: forget trials whose part or data
+        are missing or damaged (they can then be re-run) instead of raising.
         """
         path = Path(path)
-        f = _open_h5(path)
-        try:
-            _check_root(f, path)
-            root = _decode_attrs(f.attrs)
-            trials = f["trials"]
-            links = {tid: trials.get(tid, getlink=True) for tid in trials}
-        finally:
-            f.close()
+        state = state or inspect_run(path)
+        if state.broken and not drop_broken:
+            raise next(iter(state.broken.values()))
+        root = dict(state.root)
         try:
             comp = json.loads(root.get("compression", ""))
             comp = _compression(comp["compression"], comp.get("compression_opts"), comp.get("shuffle", True))
         except (ValueError, KeyError, TypeError):
             comp = _compression("gzip", 4, True)
-        root.setdefault("resumed", "[]")
-        try:
-            resumed = json.loads(root["resumed"])
-        except ValueError:
-            resumed = []
-        root["resumed"] = _to_json([*resumed, _now()])
+        root["resumed"] = _to_json([*_json_list(root.get("resumed")), _now()])
+        stopped = root.pop("stopped", None)  # the stop this resume answers: kept in "stops"
+        if stopped is not None:
+            with suppress(TypeError, ValueError):
+                stopped = json.loads(stopped)
+            root["stops"] = _to_json([*_json_list(root.get("stops")), stopped])
 
         w = cls(path, root, comp, {})
         w.durable = durable
@@ -1329,25 +1477,10 @@ class RunWriter:
         try:
             _remove_stale_temps(w.parts)
             _remove_stale_temps(path.parent, base=path.name)
-            hard = [t for t, link in links.items() if isinstance(link, h5py.HardLink)]
+            hard = [t for t in state.hard if t not in state.broken]
             if hard:
                 w._split(hard)
-            for tid, link in links.items():
-                if isinstance(link, h5py.HardLink):
-                    w._trials[tid] = w._part_status(tid, drop_broken)
-                elif isinstance(link, h5py.ExternalLink):
-                    status = w._part_status(tid, drop_broken)
-                    if status is not None:
-                        w._trials[tid] = status
-                elif not drop_broken:
-                    raise ResultsError(f"{path}: /trials/{tid} is a {type(link).__name__}, expected a part link")
-            w._trials = {k: v for k, v in w._trials.items() if v is not None}
-            if not hard:  # adopt whole-but-unlinked parts (never after a consolidated run)
-                for name in sorted(os.listdir(w.parts)):
-                    m = _PART_RE.match(name)
-                    if m and m["id"] not in w._trials:
-                        with suppress(ResultsError):
-                            w._trials[m["id"]] = _inspect_part(w.parts / name, m["id"])
+            w._trials = {**state.statuses, **state.unlinked}
             w._write_index()
         except BaseException:
             w.close()
@@ -1476,9 +1609,31 @@ class RunWriter:
         self.close()
         return self.path
 
+    def record_stop(self, state: str, reason: str) -> None:
+        """Why the run stopped early: root attr ``stopped`` (JSON ``{state, reason,
+        time}``, shown by ``cps show``), written with the index at close; a resume
+        moves it into the list ``stops``."""
+        self._check_open()
+        self._root["stopped"] = _to_json({"state": state, "reason": reason, "time": _now()})
+        self._root_changed = True
+
+    def discard(self) -> None:
+        """Remove a new run that holds no trial (it failed before its first): the
+        index and the parts folder, so that the same path can be run again."""
+        if self._trials or self._finalized:
+            raise RuntimeError(f"{self.path}: holds trials; only an empty run is discarded")
+        self._root_changed = False
+        if self._merged is not None:
+            self._merged.discard()
+            self._merged = None
+        with suppress(OSError):
+            os.unlink(self.path)
+        shutil.rmtree(self.parts, ignore_errors=True)
+        self.close()
+
     def close(self) -> None:
         """Release the writer lock; the run stays resumable (linked form unless finalized)."""
-        if self._unlinked and not self._finalized and not self._closed:
+        if (self._unlinked or self._root_changed) and not self._finalized and not self._closed:
             with suppress(OSError, ResultsError):  # else resume adopts the parts
                 self._write_index()
         if self._merged is not None:
@@ -1588,6 +1743,7 @@ class RunWriter:
             for tid in self.trial_ids():
                 g[tid] = h5py.ExternalLink(f"{self.parts.name}/{tid}.h5", f"/trials/{tid}")
         self._unlinked = 0
+        self._root_changed = False
         self._index_time = time.monotonic()
 
     def _split(self, tids: list[str]) -> None:
@@ -1603,11 +1759,3 @@ class RunWriter:
                         raise ResultsError(f"{self.path}: cannot copy /trials/{tid}: {_one_line(e)}") from None
         finally:
             src.close()
-
-    def _part_status(self, tid: str, drop_broken: bool) -> str | None:
-        try:
-            return _inspect_part(self.parts / f"{tid}.h5", tid)
-        except ResultsError:
-            if drop_broken:
-                return None
-            raise

@@ -108,14 +108,23 @@ def move_to_start(run: Run) -> State:
             run.backend.set_brake(False)
         run.event("MOVE_TO_START", ",".join(moving), "to " + " ".join(
             f"{a}={target[i]:.6g}" for i, a in enumerate(AXES) if a in moving))
+        t0 = run.backend.clock()
         seg = run.backend.run(move_plan(run.rig, here, target), record=False,
                               stop=run.stop_requested)
         if seg.status != K.OK:
-            run.stopped = RunStopped(State.ESTOP if seg.status == K.INTERRUPTED else State.FAULT,
-                                     describe_status(seg.status, trial, rig=run.rig,
-                                                     state=run.backend.controller.state,
-                                                     segment=seg))
-            return run.stopped.state
+            reason = describe_status(seg.status, trial, rig=run.rig,
+                                     state=run.backend.controller.state, segment=seg)
+            interrupted = seg.status == K.INTERRUPTED
+            run.stopped = RunStopped(State.ESTOP if interrupted else State.FAULT, reason)
+            run.backend.safe_stop(reason)
+            reason += " (in MOVE_TO_START, before the trial's first sample)"
+            run.event("ABORT" if interrupted else "FAULT", "", reason)
+            run.event("SAVE", "", "aborted" if interrupted else "faulted")
+            events = sorted((t - t0, st, a, d) for t, st, a, d in run.events)
+            # the trial in flight is kept, without samples (a move records none), with its reason
+            run.outcome = TrialOutcome(trial, "aborted" if interrupted else "faulted", reason,
+                                       Segment(seg.status, 0, {}, seg.timing), events, t0)
+            return State.SAVE
     return State.HOLD
 
 

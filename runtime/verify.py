@@ -22,7 +22,8 @@ import h5py
 import numpy as np
 
 from ..errors import InputError, InputErrors, Location
-from .store import AXES, STATUSES, ResultsError, _decode, _decode_attrs, open_results
+from .store import (AXES, STATUSES, ResultsError, _decode, _decode_attrs, open_results,
+                    unlinked_parts)
 
 #: datasets every trial written by ``cps run`` has (raw/volts may be empty: --log control)
 REQUIRED = ("time", "load", "events") + tuple(f"axes/{a}/{s}" for a in AXES
@@ -43,6 +44,7 @@ class Report:
     datasets: int = 0
     bytes_read: int = 0
     listed: int = 0            # trials in the stored trial list
+    unlinked: int = 0          # whole parts written but not linked yet (a killed run)
     problems: list[tuple[str, str]] = field(default_factory=list)  # (where, message)
 
     def problem(self, where: str, message: str) -> None:
@@ -53,9 +55,12 @@ class Report:
         line = (f"{self.path}: ok: {self.trials} trials ({counts}), {self.datasets} datasets "
                 f"({self.bytes_read / 1e6:.1f} MB) read and checksummed, recipe matches "
                 f"recipe_sha256")
-        if self.listed > self.trials:
-            line += (f"; {self.listed - self.trials} of {self.listed} trials of the list not "
-                     f"run yet (finish with cps run RECIPE --resume {self.path})")
+        if self.unlinked:
+            line += (f"; {self.unlinked} more trial(s) written in the parts folder but not "
+                     "linked yet (cps run --resume adopts them)")
+        if self.listed > self.trials + self.unlinked:
+            line += (f"; {self.listed - self.trials - self.unlinked} of {self.listed} trials of "
+                     f"the list not run yet (finish with cps run RECIPE --resume {self.path})")
         return line
 
 
@@ -65,8 +70,8 @@ def _sha256(text) -> str:
     return hashlib.sha256(text.encode("utf-8", "surrogateescape")).hexdigest()
 
 
-def _check_root(f: h5py.File, rep: Report) -> set[str] | None:
-    """Root attrs and hashes; returns the trial ids of the stored trial list."""
+def _check_root(f: h5py.File, rep: Report) -> dict[str, dict] | None:
+    """Root attrs and hashes; returns the stored trial list's trials by id."""
     attrs = _decode_attrs(f.attrs)
     recipe, stored = attrs.get("recipe"), attrs.get("recipe_sha256")
     if not isinstance(recipe, str):
@@ -78,7 +83,7 @@ def _check_root(f: h5py.File, rep: Report) -> set[str] | None:
         rep.problem("/", "root attr 'rig' (the rig text) is missing")
     try:
         tl = json.loads(attrs.get("trial_list", ""))
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, RecursionError):  # RecursionError: JSON nested 100 k deep
         rep.problem("/", "root attr 'trial_list' is not valid JSON")
         return None
     if not isinstance(tl, dict) or not isinstance(tl.get("trials"), list):
@@ -90,9 +95,9 @@ def _check_root(f: h5py.File, rep: Report) -> set[str] | None:
     if "rig_sha256" in tl and isinstance(attrs.get("rig"), str) and \
             _sha256(attrs["rig"]) != tl["rig_sha256"]:
         rep.problem("/", "the stored rig text does not match the trial list's rig_sha256")
-    ids = {t.get("id") for t in tl["trials"] if isinstance(t, dict)}
-    rep.listed = len(ids)
-    return ids
+    listed = {t.get("id"): t for t in tl["trials"] if isinstance(t, dict)}
+    rep.listed = len(listed)
+    return listed
 
 
 def _read_all(ds: h5py.Dataset, where: str, rep: Report, read: bool = True) -> bool:
@@ -153,7 +158,28 @@ def _walk(group: h5py.Group, prefix: str, depth: int, rep: Report, found: dict,
             rep.problem(where, f"is a {type(obj).__name__}, not a dataset or group")
 
 
-def _check_trial(f: h5py.File, tid: str, listed: set[str] | None, rep: Report,
+def _matches_list(g: h5py.Group, listed: dict, where: str, rep: Report) -> None:
+    """The trial as run (its ``trial`` attr, files since issue 3) is the trial of the
+    stored trial list with that id: a resume with other --set options or another rig
+    would have written other trials into the file."""
+    from .integrity import differences
+
+    text = _decode(g.attrs.get("trial"))
+    if text is None:
+        return  # older files: nothing to compare
+    try:
+        ran = json.loads(text)
+    except (TypeError, ValueError):
+        rep.problem(where, "attr 'trial' is not valid JSON")
+        return
+    diffs = differences(listed, ran)
+    if diffs:
+        more = f" (and {len(diffs) - 3} more)" if len(diffs) > 3 else ""
+        rep.problem(where, "differs from the stored trial list (list -> as run): "
+                           + "; ".join(diffs[:3]) + more)
+
+
+def _check_trial(f: h5py.File, tid: str, listed: dict[str, dict] | None, rep: Report,
                  read: bool = True) -> None:
     where = f"/trials/{tid}"
     g = f["trials"][tid]
@@ -169,6 +195,8 @@ def _check_trial(f: h5py.File, tid: str, listed: set[str] | None, rep: Report,
         rep.problem(where, f"repeat attr is {repeat!r}, not an integer")
     if listed is not None and tid not in listed:
         rep.problem(where, "is not in the stored trial list")
+    elif listed is not None:
+        _matches_list(g, listed[tid], where, rep)
     found: dict = {}
     _walk(g, where, 0, rep, found, read)
     missing = [n for n in REQUIRED if f"{where}/{n}" not in found]  # refused ones are found
@@ -208,12 +236,15 @@ def verify_results(path: str | Path, *, read: bool = True) -> Report:
         except (OSError, KeyError, ValueError, TypeError) as exc:
             rep.problem("/", f"root attrs cannot be read: {exc}")
             listed = None
-        for tid in sorted(f["trials"], key=lambda t: (len(t), t)):
+        ids = sorted(f["trials"], key=lambda t: (len(t), t))
+        for tid in ids:
             rep.trials += 1
             try:
                 _check_trial(f, tid, listed, rep, read)
             except (OSError, KeyError, ValueError, TypeError, RuntimeError, RecursionError) as exc:
                 rep.problem(f"/trials/{tid}", f"cannot be read: {' '.join(str(exc).split())[:200]}")
+    if read:
+        rep.unlinked = len(unlinked_parts(path, set(ids)))
     return rep
 
 

@@ -1,0 +1,157 @@
+"""What a run may start from: trials inside the rig's envelope, and a resume that
+continues exactly the run its file records.
+
+The runner calls these before any trial reaches a backend and before anything
+is written; each refusal is an :class:`InputError` (exit 2) naming the trial,
+axis and limit, or what differs between the file and the resume.
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any, Optional, Sequence
+
+from ..errors import InputError, InputErrors, Location
+from ..rig import Rig
+from ..trials import Trial
+
+#: differences named in one message before "and N more"
+SHOWN = 3
+
+
+def check_envelope(trials: Sequence[Trial], rig: Rig, file: str = "<trials>",
+                   locate=None) -> None:
+    """The compiler's envelope rules (``cpsrecipe.envelope``, vectorised over the
+    batch) on ``trials`` against ``rig``, the rig that will run them; raises
+    InputErrors naming each trial, axis and limit.  ``locate(key)`` (a trial list's
+    source map) gives a violation's place, ``trials[3].axes.theta.active``, in the
+    file the trials came from."""
+    from ..envelope import assess
+
+    if not trials:
+        return
+    violations, _ = assess(list(trials), None, rig)
+    errors = []
+    for v in violations:
+        trial = trials[v.trial]
+        who = f"trial {trial.id}" + (f" ({trial.label})" if trial.label else "")
+        at = f" at t={v.time:.3f} s" if v.time is not None else ""
+        if locate is None:
+            where, key = Location(file), v.path
+        else:  # the trial's own place in the list
+            key = f"trials[{v.trial}].{v.path}"
+            where = locate(key)
+        errors.append(InputError(f"{who}: {v.text}{at}", key=key, location=where))
+    if errors:
+        raise InputErrors(errors)
+
+
+def differences(old: Any, new: Any, path: str = "") -> list[str]:
+    """Dotted paths where two JSON-like values differ, with both values:
+    ``flow.U: 0.1 -> 0.3``."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        out = []
+        for key in list(old) + [k for k in new if k not in old]:
+            sub = f"{path}.{key}" if path else str(key)
+            if key not in new:
+                out.append(f"{sub}: removed (was {_short(old[key])})")
+            elif key not in old:
+                out.append(f"{sub}: added ({_short(new[key])})")
+            else:
+                out += differences(old[key], new[key], sub)
+        return out
+    if isinstance(old, list) and isinstance(new, list) and len(old) == len(new):
+        return [d for i, (a, b) in enumerate(zip(old, new)) for d in differences(a, b, f"{path}[{i}]")]
+    if old != new:
+        return [f"{path or 'value'}: {_short(old)} -> {_short(new)}"]
+    return []
+
+
+def _short(value: Any) -> str:
+    text = json.dumps(value, sort_keys=True) if not isinstance(value, str) else repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _listed(diffs: list[str]) -> str:
+    more = f" (and {len(diffs) - SHOWN} more)" if len(diffs) > SHOWN else ""
+    return "; ".join(diffs[:SHOWN]) + more
+
+
+def trial_differences(old: Sequence[dict], new: Sequence[dict]) -> Optional[str]:
+    """The first trials that differ between two trial lists (model dumps), as text
+    (``trial 0000: flow.U: 0.1 -> 0.3``), or None if they are the same."""
+    if len(old) != len(new):
+        return f"{len(old)} trials before, {len(new)} now"
+    found = []
+    for a, b in zip(old, new):
+        diffs = differences(a, b)
+        if diffs:
+            found.append(f"trial {a.get('id', '?')}: {_listed(diffs)}")
+    if not found:
+        return None
+    more = f" (and {len(found) - 1} more trials)" if len(found) > 1 else ""
+    return found[0] + more
+
+
+def rig_differences(old_text: str, new_text: str) -> Optional[str]:
+    """What changed between two rig files' texts, by key (``lag: 0.011 -> 0.02``)."""
+    import yaml
+
+    if old_text == new_text:
+        return None
+    try:
+        diffs = differences(yaml.safe_load(old_text), yaml.safe_load(new_text))
+    except yaml.YAMLError:
+        diffs = []
+    return _listed(diffs) if diffs else "its text differs (comments or layout)"
+
+
+def check_resume(root: dict, src, backend: str, device: str, seed: Optional[int],
+                 log: Optional[str], where: str) -> tuple[int, str]:
+    """Refuse a resume whose recipe, compiled trials, rig, backend, device, seed or
+    logging level (``log``, resolved: full or control) differ from what the results
+    file records (None: not given); returns (seed, logging) of the file."""
+    import hashlib
+
+    def refuse(message: str, key: str = "--resume") -> None:
+        raise InputError(message + "; a resume continues the run the file records",
+                         key=key, location=Location(where))
+
+    if root.get("recipe_sha256") != hashlib.sha256(src.recipe_text.encode()).hexdigest():
+        refuse("the recipe changed since this run started (recipe_sha256 differs); resume "
+               "with the original recipe")
+    rig = rig_differences(str(root.get("rig", "")), src.rig_text)
+    if rig is not None:
+        refuse(f"the rig file changed since this run started: {rig}")
+    try:
+        stored = json.loads(root.get("trial_list", "")).get("trials", [])
+    except (TypeError, ValueError, AttributeError):
+        refuse("the file's stored trial list is not readable (check it with cps verify)")
+    now = json.loads(src.trials.model_dump_json())["trials"]
+    diff = trial_differences(stored, now)
+    if diff is not None:
+        refuse(f"the compiled trials differ from the file's trial list ({diff}): resume with "
+               "the same --set options as the run")
+    stored_backend, stored_device = str(root.get("backend", "")), str(root.get("device", ""))
+    if backend != stored_backend or device != stored_device:
+        refuse(f"this run was recorded on backend {stored_backend} (device {stored_device}), "
+               f"not {backend} (device {device}): omit --backend and --device, or give "
+               f"--backend {stored_backend}" +
+               (f" --device {stored_device}" if stored_backend == "daq" else ""), "--backend")
+    file_seed = int(root.get("seed", 0))
+    if seed is not None and int(seed) != file_seed:
+        refuse(f"--seed {seed} differs from the file's seed {file_seed}: omit --seed", "--seed")
+    file_log = str(root.get("logging", "full"))
+    if log is not None and log != file_log:
+        refuse(f"--log {log} differs from the file's logging {file_log}: omit --log", "--log")
+    return file_seed, file_log
+
+
+def broken_trials(broken: dict, where: str) -> None:
+    """Refuse a resume of a file with broken trials (missing or damaged parts or data)
+    unless ``--rerun-broken``."""
+    ids = sorted(broken, key=lambda t: (len(t), t))
+    first = " ".join(str(broken[ids[0]]).split())
+    raise InputError(f"{len(ids)} trial(s) of this run are broken ({', '.join(ids)}; {first}); "
+                     "rerun them with --rerun-broken (their damaged data are replaced)",
+                     key="--resume", location=Location(where))
