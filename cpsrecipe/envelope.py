@@ -27,7 +27,7 @@ import numpy as np
 from . import trajectories
 from .recipe import Recipe
 from .rig import Rig
-from .schedule import mode_events
+from .schedule import PHASE_EPS, mode_events
 from .trials import AxisPlan, Timeline, TrajectoryPlan, Trial
 
 
@@ -686,6 +686,69 @@ def _switch_problems(name: str, plan: AxisPlan, tl: Timeline, i: int) -> Iterato
         current = ev.to
 
 
+def switch_steps(ctx: Context) -> Iterator[Violation]:
+    """Switches between active and locked, whose command is known before the run: a
+    lock stops the axis within one control step (a velocity step v of acceleration
+    v / dt), and going back to the trajectory from the hold moves it by x_active - x_hold
+    in one step (and steps the velocity).  Switches out of or into passive, and blends,
+    depend on the flow: ``cps check --preflight`` checks those."""
+    for name in ctx.axes:
+        axis = ctx.rig.axes[name]
+        for i, plan in ctx.having(name, "switches"):
+            locks = plan.start_mode == "locked" or any(sw.to == "locked" for sw in plan.switches)
+            tl = ctx.trials[i].timeline
+            if plan.active is None or not locks or \
+                    next(_switch_problems(name, plan, tl, i), None) is not None:
+                continue  # nothing to step between, or switch_schedule reports the schedule
+            yield from _switch_steps(name, axis, plan, tl, ctx.rig.control_rate, i)
+
+
+def _switch_steps(name: str, axis, plan: AxisPlan, tl: Timeline, rate: float,
+                  i: int) -> Iterator[Violation]:
+    dt, units_ = 1.0 / rate, _units(axis.rotary)
+    last = int(math.floor(tl.total * rate + 1e-9))
+
+    def command(k: int) -> tuple[float, float]:
+        """The active command (x, v) at sample k, as :func:`full_samples` gives it."""
+        t = min(max(k, 0), last) / rate
+        tau = min(max(t - tl.settle_before, 0.0), tl.duration)
+        x, v, _ = plan.active.sample(np.array([tau]), name)
+        moving = tl.settle_before <= t <= tl.settle_before + tl.duration
+        return float(x[0]), float(v[0]) if moving else 0.0
+
+    def step(value: float, quantity: str, limit: float, what: str, path: str, k: int):
+        if value / dt > limit * (1 + 1e-9):
+            unit, f = units_[quantity]
+            per_step = "acceleration" if quantity == "speed" else "speed"
+            yield Violation(path, f"{name} {what} {fmt(value, unit, f)}: "
+                            f"{fmt(value / dt, *units_[per_step])} within one control step, "
+                            f"limit {fmt(limit, *units_[per_step])}", k / rate, i)
+
+    current = plan.start_mode
+    hold = plan.start_position if current == "locked" else None
+    for ev in mode_events(plan, tl.duration, tl.duration + tl.settle_after):
+        # the first sample in the new mode, as schedule.mode_samples places it
+        k = int(math.ceil((tl.settle_before + ev.tau - PHASE_EPS) * rate))
+        while k > 0 and (k - 1) / rate - tl.settle_before >= ev.tau - PHASE_EPS:
+            k -= 1
+        while k / rate - tl.settle_before < ev.tau - PHASE_EPS:
+            k += 1
+        path = f"axes.{name}.switches[{ev.index}]"
+        if current == "active" and ev.to == "locked":
+            hold, v = command(k - 1)
+            yield from step(abs(v), "speed", axis.max_acceleration,
+                            "switches to locked at", path, k)
+        elif current == "locked" and ev.to == "active" and hold is not None:
+            x, v = command(k)
+            yield from step(abs(x - hold), "position", axis.max_speed,
+                            "goes back to its trajectory from the hold, a step of", path, k)
+            yield from step(abs(v), "speed", axis.max_acceleration,
+                            "goes back to its trajectory at", path, k)
+        elif ev.to == "locked":
+            hold = None   # locked where a passive response left it: preflight's to check
+        current = ev.to
+
+
 def orbit_pair(ctx: Context) -> Iterator[Violation]:
     """An orbit needs both translation axes active with the same orbit."""
     orbiting = sorted({i for name in ctx.axes
@@ -722,7 +785,7 @@ RULES: tuple[Rule, ...] = (
     active_finite, active_travel, active_speed, active_acceleration, active_start_stop, command_frequency,
     locked_positions, piv_positions,
     passive_mass_lower_bound, passive_stability, passive_limits, passive_load_channel,
-    flow_speed, switch_schedule, orbit_pair,
+    flow_speed, switch_schedule, switch_steps, orbit_pair,
 )
 
 

@@ -67,7 +67,13 @@ def hold(position) -> dict:
 
 def theta_switching(switches, **passive) -> dict:
     return {"theta": {"start": "active", **sine("10 deg", "1 Hz", phase="90 deg"),
-                      "passive": {"inertia": "0.001 kg m^2", **passive}, "switches": switches}}
+                      "passive": {"inertia": "0.02 kg m^2", **passive}, "switches": switches}}
+
+
+def locking(switches) -> dict:
+    """theta on 10 deg cos(2 pi t), locked and back by ``switches``."""
+    return {"theta": {"start": "active", **sine("10 deg", "1 Hz", phase="90 deg"), "locked": {},
+                      "switches": switches}}
 
 
 def piv(*positions, axis="Z") -> dict:
@@ -243,6 +249,31 @@ CASES = {
                                   {"to": "active", "at": "135 deg", "blend": "0.9 s"}])), [
              ("axes.theta.switches[1]", T0 + "theta blend 0.9 s is not shorter than its "
                                         "segment (0.875 s) at t=0.375 s")])]),
+    # theta = 10 deg cos(2 pi t): at rest at t = 0.5 s (-10 deg) and 1.5 s (-10 deg), moving
+    # at 2 pi 10 = 62.83 deg/s at 0.25 s and 1.25 s (through 0 deg)
+    "switch_steps": (
+        recipe(locking([{"to": "locked", "time": "0.5 s"}, {"to": "active", "time": "1.5 s"}])),
+        [(recipe(locking([{"to": "locked", "time": "0.25 s"},
+                          {"to": "active", "time": "1.5 s"}])), [
+            ("axes.theta.switches[0]", T0 + "theta switches to locked at 62.83 deg/s: "
+                                       "6.283e+04 deg/s^2 within one control step, limit "
+                                       "1e+04 deg/s^2 at t=0.250 s"),
+            # held at 10 cos(2 pi 0.249 s) = 0.063 deg, back to -10 deg
+            ("axes.theta.switches[1]", T0 + "theta goes back to its trajectory from the hold, "
+                                       "a step of 10.06 deg: 1.006e+04 deg/s within one control "
+                                       "step, limit 360 deg/s at t=1.500 s")]),
+         (recipe(locking([{"to": "locked", "time": "0.5 s"}, {"to": "active", "time": "1 s"}])), [
+             ("axes.theta.switches[1]", T0 + "theta goes back to its trajectory from the hold, "
+                                        "a step of 20 deg: 2e+04 deg/s within one control step, "
+                                        "limit 360 deg/s at t=1.000 s")]),
+         (recipe(locking([{"to": "locked", "time": "0.5 s"},
+                          {"to": "active", "time": "1.25 s"}])), [
+             ("axes.theta.switches[1]", T0 + "theta goes back to its trajectory from the hold, "
+                                        "a step of 10 deg: 1e+04 deg/s within one control step, "
+                                        "limit 360 deg/s at t=1.250 s"),
+             ("axes.theta.switches[1]", T0 + "theta goes back to its trajectory at 62.83 deg/s: "
+                                        "6.283e+04 deg/s^2 within one control step, limit "
+                                        "1e+04 deg/s^2 at t=1.250 s")])]),
     "orbit_pair": (
         recipe({"X": orbit(), "Y": orbit()}),
         [(recipe({"X": orbit()}), [
@@ -283,8 +314,10 @@ def test_rule_passes(name):
 
 def _with_rules(monkeypatch, rules):
     real_assess = envelope.assess
+    # (the compiler passes its own table, RULES and its resolution rule: replaced whole)
     monkeypatch.setattr(envelope, "assess",
-                        lambda trial, rec, rig, rules_=rules: real_assess(trial, rec, rig, rules_))
+                        lambda trial, rec, rig, rules=None: real_assess(trial, rec, rig, rules_))
+    rules_ = rules
 
 
 @pytest.mark.parametrize("name,case", FAILING, ids=[f"{n}-{i}" for n, i in FAILING])
