@@ -7,27 +7,19 @@ The emulated rig injects the faults (``faults`` backend option, see
 
 from __future__ import annotations
 
-import os
-import random
-import shutil
-import signal
-import threading
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from cpsrecipe.runtime import kernel as K
-from cpsrecipe.runtime import runner as R
 from cpsrecipe.runtime.daq import status as S
 from cpsrecipe.rig import AXES
 from cpsrecipe.runtime.daq.emulated import X_POS
-from cpsrecipe.runtime.store import open_results, read_trial
 from cpsrecipe.runtime.supervisor import describe_status
+from helpers.emulated_runs import HEAVE_Z, first_trial, make_project, run, stop_latency
 from helpers.teensy_emulator import TeensyEmulator
 
-ROOT = Path(__file__).resolve().parents[1]
 
 PITCH = """\
 recipe: daq-fault
@@ -53,16 +45,6 @@ axes:
 simulation: {hydro: none}
 """
 
-HEAVE_Z = """\
-recipe: daq-z
-rig: rigs/isu-4axis.yaml
-model: {profile: NACA0012, chord: 7.62 cm, span: 15.2 cm, pivot: 0.0}
-flow: {U: 0.10 m/s}
-trial: {duration: 1.5 s, settle: {before: 0.2 s, after: 0.1 s}}
-axes:
-  Z:
-    active: {trajectory: sine, amplitude: 1 cm, frequency: 1 Hz, ramp_cycles: 1}
-"""
 
 PIV = """\
 recipe: daq-piv
@@ -81,40 +63,7 @@ piv:
 
 @pytest.fixture()
 def project(tmp_path: Path) -> Path:
-    (tmp_path / "pyproject.toml").write_text("")
-    (tmp_path / "rigs").mkdir()
-    shutil.copy(ROOT / "recipes" / "rigs" / "isu-4axis.yaml", tmp_path / "rigs")
-    return tmp_path
-
-
-def run(project: Path, text: str, name: str = "t", backend: str = "daq", setup=None, **options):
-    """Run a recipe on the emulated rig (or ``backend="sim"``) in-process; returns
-    (report, backend, trials).  ``setup(backend)`` runs once the backend is made."""
-    path = project / f"{name}.yaml"
-    path.write_text(text)
-    src = R.run_source(path)
-    made = {}
-    original = R.make_backend
-
-    def capture(*args, **kw):
-        made["backend"] = original(*args, **kw)
-        if setup is not None:
-            setup(made["backend"])
-        return made["backend"]
-
-    R.make_backend = capture
-    try:
-        report = R.run_trials(src, backend=backend, output=project / f"{name}.h5",
-                              device="emulated" if backend == "daq" else "sim",
-                              backend_options={"control_dir": project, **options})
-    finally:
-        R.make_backend = original
-    return report, made["backend"], src.trials.trials
-
-
-def first_trial(path: Path) -> dict:
-    with open_results(path) as f:
-        return read_trial(f, sorted(f["trials"])[0])
+    return make_project(tmp_path)
 
 
 def assert_fault(rec: dict, trial, code: int, text: str, status: str = "faulted") -> None:
@@ -451,58 +400,15 @@ def test_trigger_port_vanishes_mid_trial(project):
 POLL_STEPS = 50
 
 
-def stop_latency(project: Path, how: str, name: str) -> dict:
-    """One run of HEAVE_Z (Z moving, its brake released) stopped by ``how`` 0.6 s into the
-    trial; returns the latencies [s] from the request to the outputs held and the brake,
-    and the events counted between them."""
-    from cpsrecipe import cli
-
-    ready, t = threading.Event(), {}
-
-    def request():
-        if not ready.wait(60):
-            return
-        time.sleep(random.uniform(0.0, 0.002))          # anywhere in a control period
-        t["request"] = time.perf_counter()
-        if how == "cps estop":                            # the latched file + SIGUSR1
-            cli.estop(folder=project, safe=False, clear=False)
-        elif how == "Ctrl-C":
-            os.kill(os.getpid(), signal.SIGINT)
-        else:                                             # the file alone (no signal)
-            (project / "ESTOP").write_text("immediate (test)\n")
-        t["sent"] = time.perf_counter()   # the request is out (this thread waits for the GIL)
-
-    helper = threading.Thread(target=request, daemon=True)
-    helper.start()
-    try:
-        rep, be, trials = run(project, HEAVE_Z, name=name,
-                              faults={"hook": {"at": 0.6, "call": ready.set}})
-    finally:
-        helper.join(timeout=5)
-        (project / "ESTOP").unlink(missing_ok=True)
-    rec = first_trial(rep.path)
-    assert rec["status"] == "aborted" and rec["exit_reason"] == "interrupted (Ctrl-C or e-stop)"
-    assert_kept(rec, 590, 680)                            # 0.6 s of the trial, all saved
-    t0, st = t["request"], be.stop_timing
-    log = [e for e in be.emu.log if e[0] >= t0]
-    writes = [e for e in log if e[1] == "write" and e[0] <= st["stopped"]]   # this stop's
-    brake = next(e[0] for e in log if e[1] == "brake" and e[2])
-    v = abs(float(rec["datasets"]["axes/Z/velocity"][-1]))
-    assert_safe(be)
-    return {"held": (max(e[0] for e in writes) if writes else t0) - t0, "brake": brake - t0,
-            "detected": st["detected"] - t0,
-            "reads_to_detection": sum(e[1] == "read" and t["sent"] < e[0] <= st["detected"]
-                                      for e in log),
-            "reads_to_brake": sum(e[1] == "read" and st["detected"] < e[0] <= brake for e in log),
-            "writes_after_detection": max([sum(e[2] == i and e[0] > st["detected"] for e in writes)
-                                           for i in range(4)]),
-            "writes_after_brake": sum(e[2] == 2 and e[0] > brake for e in writes),
-            "decel_steps": int(np.ceil(v / be.rig.axes["Z"].max_acceleration / be.rig.dt)) + 2}
-
-
 @pytest.mark.parametrize("how, reps", [("cps estop", 5), ("Ctrl-C", 3), ("ESTOP file", 3)])
 def test_estop_latency(project, how, reps):
-    runs = [stop_latency(project, how, f"estop{i}") for i in range(reps)]
+    runs = []
+    for i in range(reps):
+        r, rec, be = stop_latency(project, how, f"estop{i}")
+        assert rec["status"] == "aborted" and rec["exit_reason"] == "interrupted (Ctrl-C or e-stop)"
+        assert_kept(rec, 590, 680)                        # 0.6 s of the trial, all saved
+        assert_safe(be)
+        runs.append(r)
     for r in runs:
         # seen at the next step (the read in progress may finish), or at the file's next poll,
         # counted from the moment the request was out (a signal, the file written)

@@ -1,0 +1,121 @@
+"""Runs on the emulated rig (``--backend daq --device emulated``) in this process, shared
+by tests/test_daq_faults.py and benchmarks/daq_timing.py: a project folder with the rig,
+a recipe run through the real runner with the backend kept for inspection, and a run
+stopped by an e-stop request whose events (the emulated hardware's log) are returned."""
+
+from __future__ import annotations
+
+import os
+import random
+import shutil
+import signal
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cpsrecipe.runtime import runner as R
+from cpsrecipe.runtime.store import open_results, read_trial
+
+ROOT = Path(__file__).resolve().parents[2]
+
+HEAVE_Z = """\
+recipe: daq-z
+rig: rigs/isu-4axis.yaml
+model: {profile: NACA0012, chord: 7.62 cm, span: 15.2 cm, pivot: 0.0}
+flow: {U: 0.10 m/s}
+trial: {duration: 1.5 s, settle: {before: 0.2 s, after: 0.1 s}}
+axes:
+  Z:
+    active: {trajectory: sine, amplitude: 1 cm, frequency: 1 Hz, ramp_cycles: 1}
+"""
+
+#: the ways to stop a run that stop_latency knows
+STOPS = ("cps estop", "Ctrl-C", "ESTOP file")
+
+
+def make_project(folder: Path) -> Path:
+    """A recipe project: ``pyproject.toml`` (the root) and ``rigs/isu-4axis.yaml``."""
+    (folder / "pyproject.toml").write_text("")
+    (folder / "rigs").mkdir(exist_ok=True)
+    shutil.copy(ROOT / "recipes" / "rigs" / "isu-4axis.yaml", folder / "rigs")
+    return folder
+
+
+def run(project: Path, text: str, name: str = "t", backend: str = "daq", setup=None, **options):
+    """Run a recipe on the emulated rig (or ``backend="sim"``) in-process; returns
+    (report, backend, trials).  ``setup(backend)`` runs once the backend is made."""
+    path = project / f"{name}.yaml"
+    path.write_text(text)
+    src = R.run_source(path)
+    made = {}
+    original = R.make_backend
+
+    def capture(*args, **kw):
+        made["backend"] = original(*args, **kw)
+        if setup is not None:
+            setup(made["backend"])
+        return made["backend"]
+
+    R.make_backend = capture
+    try:
+        report = R.run_trials(src, backend=backend, output=project / f"{name}.h5",
+                              device="emulated" if backend == "daq" else "sim",
+                              backend_options={"control_dir": project, **options})
+    finally:
+        R.make_backend = original
+    return report, made["backend"], src.trials.trials
+
+
+def first_trial(path: Path) -> dict:
+    with open_results(path) as f:
+        return read_trial(f, sorted(f["trials"])[0])
+
+
+def stop_latency(project: Path, how: str, name: str) -> tuple[dict, dict, object]:
+    """One run of HEAVE_Z (Z moving, its brake released) stopped by ``how`` (one of
+    :data:`STOPS`) 0.6 s into the trial.  Returns (figures, the trial's record, the
+    backend): the latencies [s] from the request to the outputs held, the detection and
+    the brake, and the events counted between them."""
+    from cpsrecipe import cli
+
+    ready, t = threading.Event(), {}
+
+    def request():
+        if not ready.wait(60):
+            return
+        time.sleep(random.uniform(0.0, 0.002))          # anywhere in a control period
+        t["request"] = time.perf_counter()
+        if how == "cps estop":                            # the latched file + SIGUSR1
+            cli.estop(folder=project, safe=False, clear=False)
+        elif how == "Ctrl-C":
+            os.kill(os.getpid(), signal.SIGINT)
+        else:                                             # the file alone (no signal)
+            (project / "ESTOP").write_text("immediate (test)\n")
+        t["sent"] = time.perf_counter()   # the request is out (this thread waits for the GIL)
+
+    helper = threading.Thread(target=request, daemon=True)
+    helper.start()
+    try:
+        rep, be, _ = run(project, HEAVE_Z, name=name, faults={"hook": {"at": 0.6, "call": ready.set}})
+    finally:
+        helper.join(timeout=5)
+        (project / "ESTOP").unlink(missing_ok=True)
+    rec = first_trial(rep.path)
+    t0, st = t["request"], be.stop_timing
+    log = [e for e in be.emu.log if e[0] >= t0]
+    writes = [e for e in log if e[1] == "write" and e[0] <= st["stopped"]]   # this stop's
+    brake = next(e[0] for e in log if e[1] == "brake" and e[2])
+    v = abs(float(rec["datasets"]["axes/Z/velocity"][-1]))
+    figures = {
+        "held": (max(e[0] for e in writes) if writes else t0) - t0, "brake": brake - t0,
+        "detected": st["detected"] - t0,
+        "reads_to_detection": sum(e[1] == "read" and t["sent"] < e[0] <= st["detected"]
+                                  for e in log),
+        "reads_to_brake": sum(e[1] == "read" and st["detected"] < e[0] <= brake for e in log),
+        "writes_after_detection": max(sum(e[2] == i and e[0] > st["detected"] for e in writes)
+                                      for i in range(4)),
+        "writes_after_brake": sum(e[2] == 2 and e[0] > brake for e in writes),
+        "decel_steps": int(np.ceil(v / be.rig.axes["Z"].max_acceleration / be.rig.dt)) + 2}
+    return figures, rec, be
