@@ -113,7 +113,7 @@ def compile_cmd(recipe: Path = typer.Argument(..., help="recipe file"),
             raise InputError("output must end in .yaml, .yml or .json", key="-o",
                              location=Location(str(output)))
         check_output(output)
-    _, trials = compile_file(recipe, set_ or [])
+    loaded, trials = compile_file(recipe, set_ or [])
     if output is not None:
         import os
 

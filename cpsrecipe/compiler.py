@@ -20,7 +20,7 @@ from . import command_ranges, envelope, units
 from .errors import InputError, InputErrors, close_matches
 from .expressions import CONSTANTS, FUNCTIONS, ExpressionError, evaluate, names_in
 from .recipe import AxisModes, Range, Recipe
-from .rig import AXES, Rig
+from .rig import AXES, Rig, payload_mass
 from .sweep import SweepError, SweepValue, count_trials, expand, list_values, range_values
 from .trajectories import evaluate as evaluate_trajectory, natural_length
 from .trials import (FORMAT, FORMAT_VERSION, AxisPlan, ExtraTermPlan, PassivePlan, PivPlan,
@@ -244,23 +244,30 @@ class _Compiler:
 
     def passive_columns(self, spec, axis: str, path: str) -> dict[str, Any]:
         rotary = self.rig.axes[axis].rotary
-        if rotary and spec.mass is not None:
-            self.error(f"{path}.mass", "theta is rotary: give 'inertia' (kg m^2), not 'mass'")
+        mkey = spec.mass_key
+        if rotary and "mass" in mkey:
+            want = mkey.replace("mass", "inertia")
+            self.error(f"{path}.{mkey}", f"theta is rotary: give '{want}' (kg m^2), not '{mkey}'")
             raise _Failed
-        if not rotary and spec.inertia is not None:
-            self.error(f"{path}.inertia", f"{axis} is linear: give 'mass' (kg), not 'inertia'")
+        if not rotary and "inertia" in mkey:
+            want = mkey.replace("inertia", "mass")
+            self.error(f"{path}.{mkey}", f"{axis} is linear: give '{want}' (kg), not '{mkey}'")
             raise _Failed
-        mkey = "inertia" if rotary else "mass"
+        given = self.resolve(getattr(spec, mkey), units.INERTIA if rotary else units.MASS,
+                             f"{path}.{mkey}")
+        self.positive(given, f"{path}.{mkey}", mkey)
+        # eq. 1: m = m_physical + m_virtual, the payload's share from the rig
+        payload = payload_mass(self.rig, axis)
+        virtual = mkey.startswith("virtual")
         cols: dict[str, Any] = {
-            "mass": self.resolve(getattr(spec, mkey), units.INERTIA if rotary else units.MASS,
-                                 f"{path}.{mkey}"),
+            "mass": given + payload if virtual else given,
+            "virtual_mass": given if virtual else given - payload,
             "damping": self.resolve(spec.damping, units.ROT_DAMPING if rotary else units.LIN_DAMPING,
                                     f"{path}.damping"),
             "stiffness": self.resolve(spec.stiffness,
                                       units.ROT_STIFFNESS if rotary else units.LIN_STIFFNESS,
                                       f"{path}.stiffness"),
         }
-        self.positive(cols["mass"], f"{path}.{mkey}", mkey)
         self.positive(cols["damping"], f"{path}.damping", "damping", allow_zero=True)
         self.positive(cols["stiffness"], f"{path}.stiffness", "stiffness", allow_zero=True)
         cols["extra"] = [self.resolve(term.gain, None, f"{path}.extra[{i}].gain")
@@ -572,11 +579,14 @@ class _Compiler:
                   for g in gains.tolist()] for t, gains in zip(spec.extra, cols["extra"])]
         extra = [list(per) for per in zip(*terms)] if terms else [[] for _ in range(n)]
         lo, hi = (c.tolist() for c in cols["limits"])
-        return [PassivePlan.trusted(mass=m, damping=b, stiffness=k, load=load, frame=spec.frame,
-                                    extra=ex, filter_cutoff=fc, filter_order=order,
-                                    limits=(a, z), on_limit=spec.on_limit)
-                for m, b, k, ex, fc, a, z in zip(cols["mass"].tolist(), cols["damping"].tolist(),
-                                                 cols["stiffness"].tolist(), extra, cutoff, lo, hi)]
+        return [PassivePlan.trusted(mass=m, virtual_mass=mv, damping=b, stiffness=k, load=load,
+                                    frame=spec.frame, extra=ex, filter_cutoff=fc,
+                                    filter_order=order, limits=(a, z), on_limit=spec.on_limit)
+                for m, mv, b, k, ex, fc, a, z in zip(cols["mass"].tolist(),
+                                                     cols["virtual_mass"].tolist(),
+                                                     cols["damping"].tolist(),
+                                                     cols["stiffness"].tolist(), extra, cutoff,
+                                                     lo, hi)]
 
     def switch_plans(self, spec: AxisModes, cols) -> list[list[SwitchPlan]]:
         n = self.n

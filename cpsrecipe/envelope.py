@@ -26,8 +26,10 @@ import numpy as np
 
 from . import trajectories
 from .recipe import Recipe
-from .rig import Rig
+from .rig import Rig, payload_mass
 from .schedule import PHASE_EPS, mode_events
+from .stability import (plan_signature, axis_margins, passive_axes, smallest_virtual_mass,
+                        virtual_mass)
 from .trials import AxisPlan, Timeline, TrajectoryPlan, Trial
 
 
@@ -335,6 +337,7 @@ class Context:
         self._having: dict[tuple[str, str], list[tuple[int, AxisPlan]]] = {}
         self._active: dict[str, tuple[np.ndarray, list[str], Peaks]] = {}
         self._samples: dict[tuple[int, str], tuple] = {}
+        self.cache: dict = {}   # what rules compute once for the batch (passive loop margins)
 
     def plans(self, axis: str) -> list[AxisPlan]:
         """The axis's plan in each trial."""
@@ -569,37 +572,89 @@ def piv_positions(ctx: Context) -> Iterator[Violation]:
 
 # --- passive axes ---------------------------------------------------------------------------
 def passive_mass_lower_bound(ctx: Context) -> Iterator[Violation]:
-    """m = m_physical + m_virtual with m_virtual >= 0 (sections 2.2 and 5)."""
+    """m = m_physical + m_virtual with m_virtual > 0 (eq. 1, sections 2.2 and 5): the
+    controller integrates m_virtual a = F_sensor - b v - k x, so it must be positive."""
     for name in ctx.axes:
         axis = ctx.rig.axes[name]
         for i, plan in ctx.having(name, "passive"):
-            m, phys = plan.passive.mass, axis.physical_mass
-            if m < phys:
+            mv = virtual_mass(plan.passive, ctx.rig, name)
+            if not mv > 0:
                 what, unit = ("inertia", "kg m^2") if axis.rotary else ("mass", "kg")
+                phys = payload_mass(ctx.rig, name)
                 yield Violation(f"axes.{name}.passive.{what}",
-                                f"{name} effective {what} {m:.4g} {unit} is below the physical "
-                                f"{what} {phys:.4g} {unit} of the moving payload (the virtual "
-                                f"{what} cannot be negative)", trial=i)
+                                f"{name} effective {what} {plan.passive.mass:.4g} {unit} is not "
+                                f"above the physical {what} {phys:.4g} {unit} of the moving "
+                                f"payload (the virtual {what} m - m_physical = {mv:.4g} {unit} "
+                                "must be positive)", trial=i)
 
 
 def passive_stability(ctx: Context) -> Iterator[Violation]:
-    """Explicit integration at the control rate needs omega_n dt (and b dt / m) small."""
+    """The integrator at the control rate needs omega_n dt (and b dt / m) small, with the
+    m_virtual it integrates (eqs. 5-8)."""
     dt = ctx.rig.dt
     bound = ctx.rig.limits.passive_max_omega_dt
     for name in ctx.axes:
         for i, plan in ctx.having(name, "passive"):
             p = plan.passive
-            wdt = math.sqrt(max(p.stiffness, 0.0) / p.mass) * dt
+            mv = virtual_mass(p, ctx.rig, name)
+            if not mv > 0:
+                continue  # passive_mass_lower_bound says so
+            wdt = math.sqrt(max(p.stiffness, 0.0) / mv) * dt
             if wdt > bound:
                 yield Violation(f"axes.{name}.passive.stiffness",
                                 f"{name} passive omega_n*dt = {wdt:.3g} exceeds {bound:g} "
-                                f"(f_n = {p.natural_frequency:.4g} Hz at {1 / dt:g} Hz "
-                                "control rate)", trial=i)
-            bdt = p.damping / p.mass * dt
+                                f"(sqrt(k/m_virtual)/2pi = {wdt / dt / (2 * math.pi):.4g} Hz "
+                                f"at {1 / dt:g} Hz control rate)", trial=i)
+            bdt = p.damping / mv * dt
             if bdt > bound:
                 yield Violation(f"axes.{name}.passive.damping",
-                                f"{name} passive damping b*dt/m = {bdt:.3g} exceeds {bound:g}",
+                                f"{name} passive damping b*dt/m_virtual = {bdt:.3g} exceeds "
+                                f"{bound:g}", trial=i)
+
+
+def passive_loop_stability(ctx: Context) -> Iterator[Violation]:
+    """The closed loop with the rig's lag, servo and payload and the fluid's added mass
+    and damping keeps the rig file's gain margin (cpsrecipe.stability, docs/stability.md);
+    computed once per distinct passive parameter set, kept in the context for usage."""
+    threshold = ctx.rig.limits.passive_min_gain_margin
+    for i, margins in enumerate(_loop_margins(ctx)):
+        trial = ctx.trials[i]
+        for name, g in margins.items():
+            if g < threshold:
+                what = "inertia" if ctx.rig.axes[name].rotary else "mass"
+                unit = "kg m^2" if what == "inertia" else "kg"
+                key = ("passive", name, "smallest")
+                if key not in ctx.cache:
+                    ctx.cache[key] = {}
+                sig = (plan_signature(trial.axes[name].passive), tuple(trial.model.values()),
+                       trial.flow.get("U"), trial.hydro)
+                if sig not in ctx.cache[key]:
+                    ctx.cache[key][sig] = smallest_virtual_mass(trial, ctx.rig, name, threshold,
+                                                                ctx.cache.setdefault("loop", {}))
+                need = ctx.cache[key][sig]
+                spec = ctx.recipe.axes[name].passive if ctx.recipe is not None else None
+                key_given = spec.mass_key if spec is not None else what
+                yield Violation(f"axes.{name}.passive.{key_given}",
+                                f"{name} passive loop gain margin {g:.3g} is below the rig's "
+                                f"{threshold:g} (limits.passive_min_gain_margin; "
+                                f"{'unstable' if g < 1 else 'too close to unstable'} with the "
+                                f"{ctx.rig.lag * 1e3:g} ms lag): virtual {what} "
+                                f"{virtual_mass(trial.axes[name].passive, ctx.rig, name):.4g} "
+                                f"{unit}, the smallest that passes is {need:.4g} {unit}",
                                 trial=i)
+
+
+def _loop_margins(ctx: Context) -> list[dict[str, float]]:
+    """Per trial, the gain margin of each passive axis (cpsrecipe.stability)."""
+    if "margins" not in ctx.cache:
+        loop = ctx.cache.setdefault("loop", {})
+        out = []
+        for trial in ctx.trials:
+            ok = all(virtual_mass(trial.axes[a].passive, ctx.rig, a) > 0
+                     for a in passive_axes(trial))
+            out.append(axis_margins(trial, ctx.rig, loop) if ok else {})
+        ctx.cache["margins"] = out
+    return ctx.cache["margins"]
 
 
 def passive_limits(ctx: Context) -> Iterator[Violation]:
@@ -784,7 +839,8 @@ def _orbit_problems(axes: dict[str, AxisPlan], i: int) -> Iterator[Violation]:
 RULES: tuple[Rule, ...] = (
     active_finite, active_travel, active_speed, active_acceleration, active_start_stop, command_frequency,
     locked_positions, piv_positions,
-    passive_mass_lower_bound, passive_stability, passive_limits, passive_load_channel,
+    passive_mass_lower_bound, passive_stability, passive_loop_stability, passive_limits,
+    passive_load_channel,
     flow_speed, switch_schedule, switch_steps, orbit_pair,
 )
 
@@ -853,13 +909,19 @@ def usage(ctx: Context) -> list[dict[str, dict[str, float]]]:
                         static[id(plan)] = _static_usage(axis, plan)
                     per[i] = dict(static[id(plan)])
         per_axis.append(per)
-    return [dict(zip(ctx.axes, row)) for row in zip(*per_axis)]
+    rows = [dict(zip(ctx.axes, row)) for row in zip(*per_axis)]
+    threshold = ctx.rig.limits.passive_min_gain_margin
+    for row, margins in zip(rows, _loop_margins(ctx)):
+        for name, g in margins.items():  # 1.0 = at the rig's gain margin
+            row[name] = {**row[name], "stability": round(threshold / g, 6)}
+    return rows
 
 
 def _passive_usage(per: dict[str, float], axis, plan: AxisPlan) -> None:
     per["position"] = round(max(per.get("position", 0.0),
                                 _position_fraction(axis, plan.passive.limits)), 6)
-    per["mass"] = round(float(axis.physical_mass / plan.passive.mass), 6)
+    p = plan.passive  # the compiler records m_virtual; m_physical / m is the use of eq. 1
+    per["mass"] = round(float((p.mass - p.virtual_mass) / p.mass), 6)
 
 
 def _static_usage(axis, plan: AxisPlan) -> dict[str, float]:

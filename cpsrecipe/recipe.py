@@ -132,11 +132,20 @@ class ForceFilter(Strict):
 class Passive(Strict):
     """Virtual dynamics m x'' + b x' + k x = F (+ extra), eqs. 1-8.
 
-    ``mass`` (or ``inertia`` for theta) is the effective m = m_physical + m_virtual.
+    Give the mass one way: ``mass`` (``inertia`` for theta) is the effective
+    m = m_physical + m_virtual of eq. 1 (what f_n = sqrt(k/m)/2 pi uses);
+    ``virtual_mass`` (``virtual_inertia``) is m_virtual alone, as the paper writes the
+    locomotion surge.  The rig's payload supplies m_physical; the controller integrates
+    m_virtual against the measured load (eqs. 5-8).
     """
 
-    mass: Optional[Value] = None
-    inertia: Optional[Value] = None
+    mass: Optional[Value] = Field(None, description="effective mass m = m_physical + "
+                                  "m_virtual (eq. 1), kg")
+    inertia: Optional[Value] = Field(None, description="effective inertia I = I_physical + "
+                                     "I_virtual (eq. 2), kg m^2")
+    virtual_mass: Optional[Value] = Field(None, description="m_virtual alone (eq. 1), kg")
+    virtual_inertia: Optional[Value] = Field(None, description="I_virtual alone (eq. 2), "
+                                             "kg m^2")
     damping: Value = 0.0
     stiffness: Value = 0.0
     load: Optional[Literal["Fx", "Fy", "Fz", "Mx", "My", "Mz"]] = None
@@ -151,9 +160,20 @@ class Passive(Strict):
 
     @model_validator(mode="after")
     def _one_mass(self):
-        if (self.mass is None) == (self.inertia is None):
-            raise ValueError("give exactly one of mass (translation) or inertia (theta)")
+        given = [k for k in MASS_KEYS if getattr(self, k) is not None]
+        if len(given) != 1:
+            raise ValueError("give exactly one of mass or virtual_mass (translation), "
+                             "inertia or virtual_inertia (theta)"
+                             + (f"; got {', '.join(given)}" if given else ""))
         return self
+
+    @property
+    def mass_key(self) -> str:
+        """The one mass key given: mass, inertia, virtual_mass or virtual_inertia."""
+        return next(k for k in MASS_KEYS if getattr(self, k) is not None)
+
+
+MASS_KEYS = ("mass", "inertia", "virtual_mass", "virtual_inertia")
 
 
 class Locked(Strict):

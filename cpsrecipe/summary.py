@@ -10,7 +10,7 @@ from rich.table import Table
 
 from .trials import TrialList
 
-QUANTITIES = ("position", "speed", "acceleration", "command", "resolution", "mass")
+QUANTITIES = ("position", "speed", "acceleration", "command", "resolution", "mass", "stability")
 
 
 def hms(seconds: float) -> str:
@@ -58,3 +58,17 @@ def print_summary(trials: TrialList, output: Optional[Path] = None,
         console.print("command resolution (one counter level; issue 13):")
         for text in range_report(rig, trials.command_ranges, trials.usage()):
             console.print(f"  {text}")
+        line = margin_line(trials, rig.limits.passive_min_gain_margin)
+        if line:
+            console.print(line)
+
+
+def margin_line(trials: TrialList, threshold: float) -> str:
+    """The smallest gain margin of each passive axis's loop over all trials, from the
+    stored use (``stability`` = the rig's minimum margin / the margin)."""
+    worst = {a: threshold / per["stability"] for a, per in trials.usage().items()
+             if per.get("stability")}
+    if not worst:
+        return ""
+    return ("passive loop gain margin with the rig's lag (docs/stability.md; the rig wants >= "
+            f"{threshold:g}): " + ", ".join(f"{a} {g:.2f}" for a, g in worst.items()))

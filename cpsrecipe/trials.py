@@ -99,9 +99,13 @@ class ExtraTermPlan(Frozen):
 
 
 class PassivePlan(Frozen):
-    """m x'' + b x' + k x = F + sum(extra) with m the effective mass (eq. 1/2)."""
+    """m x'' + b x' + k x = F + sum(extra) with m the effective mass (eq. 1/2);
+    ``virtual_mass`` is its m_virtual = m - m_physical, what the controller integrates
+    against the measured load (None in trial lists written before it was recorded: the
+    runtime then takes m - the rig's payload)."""
 
     mass: float
+    virtual_mass: Optional[float] = None
     damping: float
     stiffness: float
     load: str

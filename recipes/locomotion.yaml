@@ -8,11 +8,10 @@
 # is which; assumed: the 100 mm length is the chord (streamwise, along the flow, as the
 # length of a tail) and the 76.5 mm width is the span (vertical, along Z).
 #
-# The paper writes the surge model as m_virtual x'' = F_x with m_virtual = 3 kg, while
-# section 2.2 defines the effective mass m = m_physical + m_virtual.  The recipe's mass is
-# the effective m in the integrated ODE; 3 kg is used as written in the paper's surge
-# equation (if 3 kg were only the virtual part, the effective mass would be
-# 3 kg + m_physical, 3.8 kg with the rig file's assumed 0.8 kg).
+# The paper writes the surge model as m_virtual x'' = F_x with m_virtual = 3 kg (section
+# 4.3), and section 2.2 defines the effective mass m = m_physical + m_virtual (eq. 1): the
+# recipe gives virtual_mass as the paper writes it, and the effective surge mass is
+# 3 kg + the rig's payload (3.8 kg with the rig file's assumed 0.8 kg).
 recipe: locomotion
 description: Heaving plate with force-driven passive surge, fish-tail surrogate (paper section 4.3)
 rig: rigs/isu-4axis.yaml
@@ -46,7 +45,7 @@ axes:
     # settle and released to passive at the start of the motion (time switch at 0 s).
     start: locked
     locked: {at: -1.2 m}
-    passive: {mass: m_surge, damping: 0, stiffness: 0, load: Fx, frame: lab, on_limit: abort-trial}
+    passive: {virtual_mass: m_surge, damping: 0, stiffness: 0, load: Fx, frame: lab, on_limit: abort-trial}
     switches: [{to: passive, time: 0 s}]
   Z: locked                    # section 4.3
   theta: locked                # section 4.3

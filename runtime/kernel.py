@@ -6,8 +6,11 @@ causal Butterworth per passive axis (state carried across steps) -> per-axis
 command by mode:
 
 - active: the trajectory's position/velocity/acceleration at this step;
-- passive: m x'' + b x' + k x = F (+ extra terms), eqs. 1-8, integrated with
-  the trapezoidal rule (unconditionally stable, second order);
+- passive: m_virtual x'' + b x' + k x = F_sensor (+ extra terms), eqs. 5-8,
+  integrated with the trapezoidal rule (unconditionally stable, second order).
+  The sensor measures F_fluid - m_physical x'' (the payload's own inertia), so
+  this is m x'' + b x' + k x = F_fluid with the effective m = m_physical +
+  m_virtual of eq. 1; the plan puts m_virtual in ``P_MASS`` (runtime/plan.py);
 - locked: hold.
 
 Mode switches follow section 4.1.2: active -> passive inherits position,
@@ -43,7 +46,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-# passive parameter columns (per axis)
+# passive parameter columns (per axis); P_MASS is m_virtual (eq. 1), not the effective m
 P_MASS, P_DAMP, P_STIFF, P_LOAD, P_FRAME, P_LO, P_HI, P_FILTER, P_NEXTRA = range(9)
 N_PASSIVE = 9
 # extra-term columns: gain, source axis, source kind (0 pos, 1 vel, 2 acc), factor (0 one, 1 cos, 2 sin)

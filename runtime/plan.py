@@ -14,6 +14,7 @@ import numpy as np
 
 from ..rig import AXES, LOAD_CHANNELS, Rig
 from ..schedule import mode_samples
+from ..stability import virtual_mass
 from ..trials import MODE_CODES, AxisPlan, Trial
 from . import kernel as K
 
@@ -86,14 +87,18 @@ def butterworth_sos(cutoff: float, order: int, rate: float) -> np.ndarray:
     return sos
 
 
-def _passive_row(plan: AxisPlan, rig: Rig, sos_out: np.ndarray, extra_out: np.ndarray) -> np.ndarray:
+def _passive_row(plan: AxisPlan, rig: Rig, sos_out: np.ndarray, extra_out: np.ndarray,
+                 axis: str) -> np.ndarray:
     row = np.zeros(K.N_PASSIVE)
     p = plan.passive
     if p is None:
         row[K.P_MASS] = 1.0
         row[K.P_LO], row[K.P_HI] = -np.inf, np.inf
         return row
-    row[K.P_MASS], row[K.P_DAMP], row[K.P_STIFF] = p.mass, p.damping, p.stiffness
+    # the sensor carries the payload's own inertia (-m_physical a): the kernel integrates
+    # m_virtual = m - m_physical against it (eq. 1), subtracted here once per plan
+    row[K.P_MASS] = virtual_mass(p, rig, axis)
+    row[K.P_DAMP], row[K.P_STIFF] = p.damping, p.stiffness
     row[K.P_LOAD] = LOAD_CHANNELS.index(p.load)
     row[K.P_FRAME] = K.frame_code(p.frame, rig.sensor_mount.turns)
     row[K.P_LO], row[K.P_HI] = p.limits
@@ -140,7 +145,7 @@ def trial_plan(trial: Trial, rig: Rig) -> StepPlan:
             weight[:, i, K.W_RATE2] = ms.rate2
         else:  # one mode throughout, no blend: what mode_samples gives, without the arrays
             mode[:, i] = MODE_CODES[plan.start_mode]
-        passive[i] = _passive_row(plan, rig, sos[i], extra[i])
+        passive[i] = _passive_row(plan, rig, sos[i], extra[i], name)
         start[i] = plan.start_position
     limits, cmap = rig_arrays(rig)
     policy = tuple(trial.axes[a].passive.on_limit if trial.axes[a].passive else "abort-trial"

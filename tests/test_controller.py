@@ -283,7 +283,7 @@ def test_mass_only_constant_force_is_exact():
 # --------------------------------------------------------------------------- 4. Butterworth
 def test_butterworth_equals_sosfilt_and_carries_state():
     data = base_recipe({
-        "Y": {"passive": {"mass": "3 kg", "damping": 6, "stiffness": 120, "load": "Fy",
+        "Y": {"passive": {"virtual_mass": "3 kg", "damping": 6, "stiffness": 120, "load": "Fy",
                           "frame": "sensor", "filter": {"cutoff": "10 Hz", "order": 4},
                           "limits": ["-0.3 m", "0.3 m"]}},
     }, duration="2 s")
@@ -399,7 +399,7 @@ def hybrid_trial():
             # a cosine starts and ends at rest; the switches at 90 and 270 deg then hand
             # over at peak velocity, the hardest case for the inheritance of x, v, a
             "active": {"trajectory": "cosine", "amplitude": "30 deg", "frequency": "f"},
-            "passive": {"inertia": HYB["I"], "stiffness": HYB["kappa"], "damping": HYB["b"],
+            "passive": {"virtual_inertia": HYB["I"], "stiffness": HYB["kappa"], "damping": HYB["b"],
                         "load": "Mz", "limits": ["-120 deg", "120 deg"]},
             "switches": [
                 {"to": "passive", "clock": "f", "at": "90 deg"},
@@ -552,8 +552,8 @@ def test_extra_term_heave_coupling_forced_oscillator():
     kappa, b = I * wn ** 2, 2 * zeta * I * wn
     data = base_recipe({
         "Y": {"active": {"trajectory": "cosine", "amplitude": h0, "frequency": f}},
-        "theta": {"passive": {"inertia": I, "stiffness": kappa, "damping": b, "load": "Mz",
-                              "extra": [{"gain": S, "signal": "Y.acceleration",
+        "theta": {"passive": {"virtual_inertia": I, "stiffness": kappa, "damping": b,
+                              "load": "Mz", "extra": [{"gain": S, "signal": "Y.acceleration",
                                          "factor": "cos(theta)"}],
                               "limits": ["-90 deg", "90 deg"]}}},
         duration="17 / f", params={"f": f})    # whole cycles: the cosine ends at rest
@@ -596,7 +596,7 @@ def test_extra_term_signal_axis_kind_and_factor():
     for kind, col, G in (("position", 0, 0.05), ("velocity", 1, 0.01), ("acceleration", 2, 0.002)):
         data = base_recipe({
             "theta": {"active": {"trajectory": "cosine", "amplitude": th0, "frequency": f}},
-            "Y": {"passive": {"mass": m, "load": "Fy", "limits": ["-0.3 m", "0.3 m"],
+            "Y": {"passive": {"virtual_mass": m, "load": "Fy", "limits": ["-0.3 m", "0.3 m"],
                               "extra": [{"gain": G, "signal": f"theta.{kind}",
                                          "factor": "sin(theta)"}]}}},
             duration="2.5 s")                                 # two whole cycles
