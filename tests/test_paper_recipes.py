@@ -17,11 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cpsrecipe.loading import compile_file
+from cpsrecipe.loading import compile_file, load_rig
+from cpsrecipe.rig import payload_mass
 from cpsrecipe.schedule import mode_events
 
 RECIPES = Path(__file__).resolve().parents[1] / "recipes"
 ALL_RECIPES = sorted(RECIPES.glob("*.yaml"))   # not recipes/rigs/
+RIG, _ = load_rig(RECIPES / "rigs" / "isu-4axis.yaml")
 
 # trial counts the paper implies
 TRIAL_COUNTS = {
@@ -266,7 +268,10 @@ def test_locomotion_numbers():
     assert heave.params["frequency"] == pytest.approx(2.0)
     x = t.axes["X"]
     surge = x.passive
-    assert (surge.mass, surge.damping, surge.stiffness) == (3.0, 0.0, 0.0)   # m x'' = F_x
+    # m_virtual x'' = F_x with m_virtual = 3 kg as the paper writes it (section 4.3); the
+    # effective mass of eq. 1 adds the rig's payload
+    assert (surge.virtual_mass, surge.damping, surge.stiffness) == (3.0, 0.0, 0.0)
+    assert surge.mass == pytest.approx(3.0 + payload_mass(RIG, "X"), rel=1e-12)
     assert (surge.load, surge.frame) == ("Fx", "lab")
     # held near the downstream end through the settle, passive from the start of the motion
     assert x.start_mode == "locked" and x.lock_position == pytest.approx(-1.2)
