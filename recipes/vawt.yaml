@@ -55,3 +55,8 @@ axes:
 # The blade turns through 360 deg in the lab frame every orbit and meets the flow at
 # large angles; the small-angle thin-airfoil model does not apply (sim only).
 simulation: {hydro: flat_plate}
+# "The force/torque sensor remained at a fixed orientation relative to its cable while the
+# blade completed the virtual orbit" (section 4.2): the sensor sits above the theta axis,
+# fixed in the lab, so every load here is in the lab frame (the kernel, the sim and
+# cps analyze follow it).
+sensor_mount: {orientation: fixed}

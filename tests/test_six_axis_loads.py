@@ -275,3 +275,86 @@ def test_ratings_from_the_ati_calibration_file_else_the_rig_file():
     with_file = BASE.model_copy(update={"ft_sensor": sensor})
     rated, source = channel_ratings(with_file, cal.parent)
     assert source.startswith(cal.name)
+
+
+# ------------------------------------------------------------- the in-air correction of C_T
+CPS = str(Path(__import__("sys").executable).with_name("cps"))
+ONE_TRIAL = ["--set", "sweep.grid.St=[0.6]", "--set", "sweep.grid.theta0=[9 deg]"]
+
+
+def test_inertia_correction_removes_the_payload_thrust_from_the_sims_water_run(tmp_path):
+    """The rig's payload (0.8 kg, centre of mass 7 mm behind the axis) pitching at St 0.6,
+    9 deg: the water run's thrust carries its inertia, m c_x d/dt(thetadot sin theta) --
+    the centripetal m c_x thetadot^2 cos theta and the tangential m c_x thetaddot sin theta
+    -- and its sensor-frame Fx the centripetal m c_x <thetadot^2> (Delta C_T 0.3, the
+    issue's "0.25-0.33").  ``cps analyze --inertia`` with the in-air run leaves the
+    thrust of a payload on the axis: the hydro model's own."""
+    import subprocess
+
+    from cpsrecipe.analysis.coefficients import derivative
+    from cpsrecipe.analysis.corrections import InertiaTare
+    from cpsrecipe.analysis.cycles import phase_average
+    from cpsrecipe.analysis.data import Results
+    from cpsrecipe.analysis.metrics import Context
+
+    shutil.copytree(ROOT / "recipes" / "rigs", tmp_path / "recipes" / "rigs")
+    for name in ("active-pitch-validation", "inertia-in-air"):
+        shutil.copy(ROOT / "recipes" / f"{name}.yaml", tmp_path / "recipes")
+    apv, air = "recipes/active-pitch-validation.yaml", "recipes/inertia-in-air.yaml"
+    on_axis = ["--set", "payload={mass: 0.8 kg, inertia: 0.0002 kg m^2}"]
+    runs = {"water": [apv, "--set", "sweep.repeats=1"], "air": [air],
+            "ref": [apv, "--set", "sweep.repeats=1", *on_axis]}
+    for out, args in runs.items():
+        done = subprocess.run([CPS, "run", *args, *ONE_TRIAL, "-o", f"{out}.h5"], cwd=tmp_path,
+                              capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, done.stderr
+    done = subprocess.run([CPS, "analyze", "water.h5", "--inertia", "air.h5", "-o", "c.csv",
+                           "--no-store"], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr
+
+    def trial(name, inertia=None):
+        with Results(tmp_path / f"{name}.h5") as r:
+            td = r.trial("0000")
+        if inertia is not None:
+            td, _ = inertia.correct(td)
+        return Context(td)
+
+    water, ref = trial("water"), trial("ref")
+    corrected = trial("water", InertiaTare.open(tmp_path / "air.h5"))
+    m, (cx, _, _) = BASE.payload.mass, BASE.payload.centre_of_mass
+    qcs = water.q_force
+    dt = water.td.dt
+    theta = water["theta"]
+    thdot = derivative(theta, dt)
+    inertial = m * cx * derivative(thdot * np.sin(theta), dt)   # lab-frame thrust of -m a_com
+
+    def wave(x):
+        """The phase-averaged oscillation of a thrust signal (or of a trial's thrust)."""
+        x = x["thrust"] if isinstance(x, Context) else x
+        pa = phase_average(water.td.t, x, water.cycles).mean
+        return pa - pa.mean()
+
+    expected = wave(inertial)
+    size = np.sqrt(np.mean(expected ** 2))
+    assert size / qcs > 0.3          # the inertial thrust swings C_T by +-0.6 each cycle
+    raw_part = wave(water) - wave(ref)
+    print(f"inertial thrust rms {size / qcs:.3f} C_T; raw-ref misfit "
+          f"{np.sqrt(np.mean((raw_part - expected) ** 2)) / size:.3%}; corrected-ref "
+          f"{np.sqrt(np.mean((wave(corrected) - wave(ref)) ** 2)) / size:.3%}")
+    assert np.sqrt(np.mean((raw_part - expected) ** 2)) < 0.05 * size
+    assert np.sqrt(np.mean((wave(corrected) - wave(ref)) ** 2)) < 0.05 * size
+    # the centripetal term alone, in the sensor frame: m c_x <thetadot^2>, Delta C_T ~ 0.3
+    mask = water.window_mask()
+    centripetal = m * cx * np.mean(thdot[mask] ** 2)
+    shift = water.td.load[mask, FX].mean() - ref.td.load[mask, FX].mean()
+    print(f"centripetal dC_T {centripetal / qcs:.3f}, measured {shift / qcs:.3f}")
+    assert shift == pytest.approx(centripetal, rel=0.05)
+    assert 0.25 < abs(centripetal) / qcs < 0.35
+    left = corrected.td.load[mask, FX].mean() - ref.td.load[mask, FX].mean()
+    assert abs(left) < 0.05 * abs(centripetal)
+    # and the CLI's table: C_T back to the on-axis payload's (the hydro model's own), to
+    # the sensor noise and tare of one trial
+    import csv
+    c_t = float(next(csv.DictReader((tmp_path / "c.csv").open()))["C_T"])
+    assert c_t == pytest.approx(float(np.mean(ref.stat("C_T").mean)), abs=0.02)
