@@ -651,7 +651,9 @@ def _loop_margins(ctx: Context) -> list[dict[str, float]]:
         out = []
         for trial in ctx.trials:
             ok = all(virtual_mass(trial.axes[a].passive, ctx.rig, a) > 0
-                     for a in passive_axes(trial))
+                     and trial.axes[a].passive.load[0] == ("M" if ctx.rig.axes[a].rotary
+                                                           else "F")
+                     for a in passive_axes(trial))  # else other rules say what is wrong
             out.append(axis_margins(trial, ctx.rig, loop) if ok else {})
         ctx.cache["margins"] = out
     return ctx.cache["margins"]

@@ -133,7 +133,7 @@ CASES = {
     "active_start_stop": (
         recipe({"X": cosine("0.1 m", "0.25 Hz"), "theta": PITCH,
                 "Y": {"start": "active", **cosine("5 cm", "0.3 Hz"),  # ends passive: no stop
-                      "passive": {"mass": "2 kg"},
+                      "passive": {"mass": "4 kg"},
                       "switches": [{"to": "passive", "time": "3 s"}]}},
                trial={"duration": "4 s", "settle": {"before": "0.5 s", "after": "0.5 s"}}),
         [(recipe({"theta": sine("10 deg", "1 Hz")}), [
@@ -173,40 +173,68 @@ CASES = {
              ("axes.Z", "trial 0000 (plane=0): the PIV scan axis Z must be locked (the scan "
                         "moves it between planes and holds it there)")])]),
     "passive_mass_lower_bound": (
-        recipe({"Y": {"passive": {"mass": "0.8 kg"}},
-                "theta": {"passive": {"inertia": "0.0002 kg m^2"}}}),
+        recipe({"Z": {"passive": {"mass": "2 kg"}},
+                "theta": {"passive": {"inertia": "0.006 kg m^2"}}}),
         [(recipe({"Y": {"passive": {"mass": "0.5 kg"}}}), [
-            ("axes.Y.passive.mass", T0 + "Y effective mass 0.5 kg is below the physical mass "
-                                    "0.8 kg of the moving payload (the virtual mass cannot "
-                                    "be negative)")]),
+            ("axes.Y.passive.mass", T0 + "Y effective mass 0.5 kg is not above the physical "
+                                    "mass 0.8 kg of the moving payload (the virtual mass "
+                                    "m - m_physical = -0.3 kg must be positive)")]),
          (recipe({"theta": {"passive": {"inertia": "0.0001 kg m^2"}}}), [
-             ("axes.theta.passive.inertia", T0 + "theta effective inertia 0.0001 kg m^2 is "
-                                            "below the physical inertia 0.0002 kg m^2 of the "
-                                            "moving payload (the virtual inertia cannot be "
-                                            "negative)")])]),
-    "passive_stability": (
-        recipe({"X": {"passive": {"mass": "1 kg", "stiffness": "40000 N/m",
-                                  "damping": "200 N s/m"}}}),
-        [(recipe({"X": {"passive": {"mass": "1 kg", "stiffness": "50000 N/m"}}}), [
+             ("axes.theta.passive.inertia", T0 + "theta effective inertia 0.0001 kg m^2 is not "
+                                            "above the physical inertia 0.0002 kg m^2 of the "
+                                            "moving payload (the virtual inertia m - m_physical "
+                                            "= -0.0001 kg m^2 must be positive)")])]),
+    "passive_stability": (   # the integrator's m is m_virtual
+        recipe({"X": {"passive": {"virtual_mass": "2 kg", "stiffness": "80000 N/m",
+                                  "damping": "400 N s/m"}}}),
+        [(recipe({"X": {"passive": {"virtual_mass": "2 kg", "stiffness": "100000 N/m"}}}), [
             ("axes.X.passive.stiffness", T0 + "X passive omega_n*dt = 0.224 exceeds 0.2 "
-                                         "(f_n = 35.59 Hz at 1000 Hz control rate)")]),
-         (recipe({"theta": {"passive": {"inertia": "0.001 kg m^2",
-                                        "damping": "0.3 N m s/rad"}}}), [
-             ("axes.theta.passive.damping", T0 + "theta passive damping b*dt/m = 0.3 exceeds "
-                                            "0.2")])]),
+                                         "(sqrt(k/m_virtual)/2pi = 35.59 Hz at 1000 Hz control "
+                                         "rate)")]),
+         (recipe({"theta": {"passive": {"virtual_inertia": "0.006 kg m^2",
+                                        "damping": "1.8 N m s/rad"}}}), [
+             ("axes.theta.passive.damping", T0 + "theta passive damping b*dt/m_virtual = 0.3 "
+                                            "exceeds 0.2")])]),
+    # the 10 cm x 30 cm plate's added mass in heave is 2.35 kg, its added inertia about the
+    # leading edge 6.6e-3 kg m^2 (cpsrecipe.stability, docs/stability.md)
+    "passive_loop_stability": (
+        recipe({"Y": {"passive": {"virtual_mass": "3 kg"}}}),
+        [(recipe({"Y": {"passive": {"mass": "2 kg"}}}), [
+            ("axes.Y.passive.mass", T0 + "Y passive loop gain margin 0.946 is below the rig's 2 "
+                                    "(limits.passive_min_gain_margin; unstable with the 11 ms "
+                                    "lag): virtual mass 1.2 kg, the smallest that passes is "
+                                    "2.55 kg")]),
+         (recipe({"theta": {"passive": {"virtual_inertia": "0.001 kg m^2"}}}), [
+             ("axes.theta.passive.virtual_inertia", T0 + "theta passive loop gain margin 0.362 "
+                                                    "is below the rig's 2 (limits.passive_min_"
+                                                    "gain_margin; unstable with the 11 ms "
+                                                    "lag): virtual inertia 0.001 kg m^2, the "
+                                                    "smallest that passes is 0.005531 kg m^2")]),
+         (recipe({"Y": {"passive": {"virtual_mass": "3 kg"}},   # coupled through the plate
+                  "theta": {"passive": {"virtual_inertia": "0.006 kg m^2"}}}), [
+             ("axes.Y.passive.virtual_mass", T0 + "Y passive loop gain margin 1.26 is below "
+                                             "the rig's 2 (limits.passive_min_gain_margin; too "
+                                             "close to unstable with the 11 ms lag): virtual "
+                                             "mass 3 kg, the smallest that passes is 21.75 kg"),
+             ("axes.theta.passive.virtual_inertia", T0 + "theta passive loop gain margin 1.26 "
+                                                    "is below the rig's 2 (limits.passive_min_"
+                                                    "gain_margin; too close to unstable with "
+                                                    "the 11 ms lag): virtual inertia 0.006 kg "
+                                                    "m^2, the smallest that passes is 0.02513 "
+                                                    "kg m^2")])]),
     "passive_limits": (
         recipe({"Z": {"passive": {"mass": "2 kg", "limits": ["-0.25 m", "0.25 m"]}},
-                "theta": {"passive": {"inertia": "0.001 kg m^2",
+                "theta": {"passive": {"inertia": "0.006 kg m^2",
                                       "limits": ["-16 rev", "16 rev"]}}}),
         [(recipe({"Z": {"passive": {"mass": "2 kg", "limits": ["-0.3 m", "0.2 m"]}}}), [
             ("axes.Z.passive.limits", T0 + "Z passive limits [-0.3 m, 0.2 m] are outside the "
                                       "travel [-0.25 m, 0.25 m]")]),
-         (recipe({"Y": {"passive": {"mass": "2 kg", "limits": ["0.1 m", "-0.1 m"]}}}), [
+         (recipe({"Y": {"passive": {"mass": "4 kg", "limits": ["0.1 m", "-0.1 m"]}}}), [
              ("axes.Y.passive.limits", T0 + "Y passive limits [0.1 m, -0.1 m] must be "
                                        "[low, high] with low < high")]),
          (recipe({"X": {"passive": {"mass": "2 kg", "limits": ["0.1 m", "0.2 m"]}}}), [
              ("axes.X.passive.limits", T0 + "X starts at 0 m, outside its passive limits")]),
-         (recipe({"theta": {"passive": {"inertia": "0.001 kg m^2",
+         (recipe({"theta": {"passive": {"inertia": "0.006 kg m^2",
                                         "limits": ["-17 rev", "1 rev"]}}}), [
              ("axes.theta.passive.limits", T0 + "theta passive limits [-6120 deg, 360 deg] "
                                            "are outside the travel [-5760 deg, 5760 deg]")])]),
@@ -283,7 +311,7 @@ CASES = {
          (recipe({"X": orbit(), "Y": orbit(), "Z": orbit()}), [
              ("axes.Z.active", T0 + "an orbit is an X-Y circle; Z cannot follow it")]),
          (recipe({"X": orbit(),
-                  "Y": {"start": "active", **orbit(), "passive": {"mass": "1 kg"},
+                  "Y": {"start": "active", **orbit(), "passive": {"mass": "4 kg"},
                         "switches": [{"to": "passive", "time": "1 s"}]}}), [
              ("axes.Y", T0 + "Y follows an orbit and must stay active")])]),
 }
