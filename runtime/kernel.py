@@ -67,11 +67,11 @@ T_LO, T_HI, T_FOLLOW, T_LAG, T_JUMP = range(5)
 N_LIMITS = 5
 THETA = 3
 MODE_LOCKED, MODE_ACTIVE, MODE_PASSIVE = 0, 1, 2
+# P_FRAME codes (:func:`frame_code`): rotate the measured load into the lab, or use it as is
+FRAME_LAB, FRAME_SENSOR = 0, 1
 # blend-weight columns: w, dw/dt, d2w/dt2
 W_VALUE, W_RATE, W_RATE2 = range(3)
 
-# P_FRAME codes (:func:`frame_code`): rotate the measured load into the lab, or use it as is
-FRAME_LAB, FRAME_SENSOR = 0, 1
 # status codes returned by controller_step
 OK = 0
 PASSIVE_LIMIT = 10      # + axis index
@@ -143,9 +143,6 @@ def trapezoid_step(x, v, a, force, m, b, k, dt):
     return x1, v1, a1
 
 
-@njit(cache=True, inline="always")
-def driving_load(load6, channel, frame, theta):
-    """The load channel driving a passive axis (``frame``: :func:`frame_code`).
 def frame_code(frame: str, sensor_turns: bool) -> int:
     """The ``P_FRAME`` of a passive axis driven by a load in ``frame`` (lab or sensor):
     FRAME_LAB -- rotate the measured load by theta each step -- only for the lab frame of
@@ -154,6 +151,9 @@ def frame_code(frame: str, sensor_turns: bool) -> int:
     return FRAME_LAB if frame == "lab" and sensor_turns else FRAME_SENSOR
 
 
+@njit(cache=True, inline="always")
+def driving_load(load6, channel, frame, theta):
+    """The load channel driving a passive axis (``frame``: :func:`frame_code`).
 
     A turning sensor's frame rotates with theta; lab = R(theta) sensor for X/Y pairs.
     """
