@@ -59,6 +59,8 @@ def _main(debug: bool = typer.Option(False, "--debug", help="show tracebacks of 
 
 
 SetOption = typer.Option(None, "--set", help="override KEY=VALUE by dotted path (repeatable)")
+ForceOption = typer.Option(False, "--force",
+                           help="replace an existing output file (never an input of the command)")
 
 
 @app.command()
@@ -102,35 +104,47 @@ def check(recipes: List[Path] = typer.Argument(..., help="recipe files"),
 def compile_cmd(recipe: Path = typer.Argument(..., help="recipe file"),
                 output: Optional[Path] = typer.Option(None, "-o", "--output",
                                                       help="write the trial list (.yaml or .json)"),
-                set_: Optional[List[str]] = SetOption):
+                set_: Optional[List[str]] = SetOption, force: bool = ForceOption):
     """Compile a recipe into a deterministic, reviewable trial list."""
     from .errors import Location
-    from .loading import check_output, compile_file, dump_trials, write_atomic
-    from .summary import print_summary
+    from .loading import compile_file, dump_trials
+    from .outputs import check_output, write_atomic
 
     if output is not None:  # refused before any work: nothing is written on an error
         if output.suffix not in (".yaml", ".yml", ".json"):
             raise InputError("output must end in .yaml, .yml or .json", key="-o",
                              location=Location(str(output)))
-        check_output(output)
+        check_output(output, force=force, inputs=recipe_inputs(recipe))
     loaded, trials = compile_file(recipe, set_ or [])
+    from .summary import print_summary
+
     if output is not None:
         import os
 
         rel = os.path.relpath(recipe.resolve(), output.resolve().parent)
         trials = trials.model_copy(update={"recipe_file": rel, "overrides": list(set_ or [])})
-        write_atomic(output, dump_trials(trials, "json" if output.suffix == ".json" else "yaml"))
+        write_atomic(output, dump_trials(trials, "json" if output.suffix == ".json" else "yaml"),
+                     force=force, inputs=[("recipe", recipe), ("rig", loaded.rig_path)])
     print_summary(trials, output, rig=loaded.rig)
+
+
+def recipe_inputs(source: Path) -> list[tuple[str, Optional[Path]]]:
+    """A recipe and the rig it names (when it can be read): what its outputs must not be."""
+    from .loading import rig_of
+
+    return [("recipe", source), ("rig", rig_of(source))]
 
 
 @app.command()
 @handles_errors
 def schema(output: Path = typer.Option(Path("schema"), "-o", "--output",
-                                       help="folder for recipe.schema.json and rig.schema.json")):
+                                       help="folder for recipe.schema.json and rig.schema.json"),
+           force: bool = typer.Option(False, "--force",
+                                      help="replace files there that are not cps schemas")):
     """Write the JSON Schemas that editors use to validate recipes and rigs live."""
     from .schema import write_schemas
 
-    for path in write_schemas(output):
+    for path in write_schemas(output, force=force):
         print(path)
 
 
@@ -161,7 +175,15 @@ def parse_selection(text: Optional[str]) -> Optional[set[int]]:
 
 
 EXIT_STOPPED = 3
+SEED_RANGE = (0, 2**32 - 1)   # numpy seeds the run's noise from 32 bits
 
+
+def check_seed(seed: Optional[int]) -> None:
+    """Refuse a seed the simulation would wrap (2**32 would give seed 0's data)."""
+    if seed is not None and not SEED_RANGE[0] <= seed <= SEED_RANGE[1]:
+        shown = str(seed) if len(str(seed)) <= 30 else f"a {len(str(seed))}-digit number"
+        raise InputError(f"must be an integer from 0 to {SEED_RANGE[1]} (got {shown}): "
+                         "the simulation seeds its noise from 32 bits", key="--seed")
 
 @app.command()
 @handles_errors
@@ -180,6 +202,9 @@ def run(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml
         scheduler: Optional[str] = typer.Option(None, "--scheduler",
                                                 help="sim: a Dask scheduler (tcp://HOST:8786) or "
                                                      "'local' for a LocalCluster"),
+        oversubscribe: bool = typer.Option(False, "--oversubscribe",
+                                           help="start more local workers than the machine "
+                                                "has cores (else capped at the cores)"),
         log: str = typer.Option("auto", "--log",
                                 help="full (4 kHz raw volts too) or control; auto: full on the "
                                      "rig, control on the sim"),
@@ -195,6 +220,15 @@ def run(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml
 
         raise InputError("the results file must end in .h5", key="-o",
                          location=Location(str(output)))
+    check_seed(seed)
+    if scheduler is not None:
+        from .runtime.parallel import check_scheduler
+
+        check_scheduler(scheduler)
+    elif workers > 1:
+        from .runtime.parallel import capped_workers
+
+        workers = capped_workers(workers, oversubscribe, _err)
     pool = None
     if backend == "sim" and (workers > 1 or scheduler is not None):
         from .runtime.parallel import make_pool
@@ -269,7 +303,7 @@ def estop(folder: Path = typer.Option(Path("results"), "--dir",
 
     Latches FOLDER/ESTOP (the run polls it; no daq run starts while it exists)
     and signals the process in FOLDER/cps-run.pid: SIGUSR1 (immediate) or
-    SIGUSR2 (--safe).  Exit 0 if a running cps was signalled, 1 if none was found.
+    SIGUSR2 (--safe).  Exit 0 if a running cps was signalled, 2 if none was found.
     """
     import os
     import signal as _signal
@@ -302,7 +336,7 @@ def estop(folder: Path = typer.Option(Path("results"), "--dir",
             pass
     _err(f"no running cps found ({pid_file} missing or stale); e-stop latched in {stop_file}: "
          f"no daq run starts until: cps estop --clear --dir {folder}")
-    raise typer.Exit(EXIT_INTERNAL)
+    raise typer.Exit(EXIT_INPUT)  # no run to stop: the user's to see to, not a cps fault
 
 
 def _analysis_settings(bins: int, cycles: str, exclude_ramps: bool):
@@ -360,15 +394,16 @@ def analyze(results: Path = typer.Argument(..., help="results file (.h5)"),
             output: Optional[Path] = typer.Option(None, "-o", "--output", help="write the table (.csv)"),
             bins: int = BinsOption, cycles: str = CyclesOption, exclude_ramps: bool = RampsOption,
             store: bool = typer.Option(True, "--store/--no-store",
-                                       help="store the table as /analysis in the results file")):
+                                       help="store the table as /analysis in the results file"),
+            force: bool = ForceOption):
     """Per-trial metrics (mean +- cycle-to-cycle std) into /analysis and a CSV table."""
     from .runtime.analyze import analyze_command
 
     settings = _analysis_settings(bins, cycles, exclude_ramps)
     if output is not None:
-        from .loading import check_output
+        from .outputs import check_output
 
-        check_output(output)
+        check_output(output, force=force, inputs=_results_inputs(results, inertia, drag))
     with _reading_results(results, inertia, drag):
         analyze_command(results, inertia=inertia, drag=drag, output=output, store=store,
                         settings=settings)
@@ -379,17 +414,23 @@ def analyze(results: Path = typer.Argument(..., help="results file (.h5)"),
 def report(results: Path = typer.Argument(..., help="results file (.h5)"),
            output: Optional[Path] = typer.Option(None, "-o", "--output", help="report (.html)"),
            inertia: Optional[Path] = InertiaOption, drag: Optional[Path] = DragOption,
-           bins: int = BinsOption, cycles: str = CyclesOption, exclude_ramps: bool = RampsOption):
+           bins: int = BinsOption, cycles: str = CyclesOption, exclude_ramps: bool = RampsOption,
+           force: bool = ForceOption):
     """One self-contained HTML page: provenance, trials, and the study's figures."""
+    from .outputs import check_output
     from .report.cli import report_command
 
     settings = _analysis_settings(bins, cycles, exclude_ramps)
-    if output is not None:
-        from .loading import check_output
-
-        check_output(output)
+    inputs = _results_inputs(results, inertia, drag)
+    # -o named: an existing file needs --force; the default <results>.html is cps's own
+    check_output(output if output is not None else results.with_suffix(".html"),
+                 force=force if output is not None else None, inputs=inputs)
     with _reading_results(results, inertia, drag):
         report_command(results, output, inertia=inertia, drag=drag, settings=settings)
+
+
+def _results_inputs(results: Path, inertia: Optional[Path], drag: Optional[Path]):
+    return [("results file", results), ("inertia run", inertia), ("drag run", drag)]
 
 
 @app.command()
@@ -397,22 +438,23 @@ def report(results: Path = typer.Argument(..., help="results file (.h5)"),
 def plot(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml"),
          trial: Optional[str] = typer.Option(None, "--trial", help="trial id or index (default: the first)"),
          output: Optional[Path] = typer.Option(None, "-o", "--output", help="preview (.svg)"),
-         set_: Optional[List[str]] = SetOption):
+         set_: Optional[List[str]] = SetOption, force: bool = ForceOption):
     """Preview a trial before it runs: trajectories, mode bands, switches, envelope limits."""
-    from .loading import write_atomic
+    from .outputs import check_output, write_atomic
     from .plot import preview
 
+    trial_list = source.name.endswith((".trials.yaml", ".trials.yml", ".trials.json"))
+    inputs = [("trial list", source)] if trial_list else recipe_inputs(source)
     if output is not None:
         from .errors import Location
-        from .loading import check_output
 
         if output.suffix.lower() != ".svg":
             raise InputError("the preview must end in .svg", key="-o",
                              location=Location(str(output)))
-        check_output(output)
+        check_output(output, force=force, inputs=inputs)
     svg, chosen = preview(source, trial, set_ or [])
-    out = output or Path(f"{source.name.split('.')[0]}-{chosen.id}.svg")
-    write_atomic(out, svg)
+    out = output or Path(f"{source.name.split('.')[0]}-{chosen.id}.svg")  # cps's own name
+    write_atomic(out, svg, force=force if output is not None else None, inputs=inputs)
     print(f"{out}: trial {chosen.id} {chosen.label}".rstrip())
 
 

@@ -19,7 +19,7 @@ import numpy as np
 from . import command_ranges, envelope, units
 from .errors import InputError, InputErrors, close_matches
 from .expressions import CONSTANTS, FUNCTIONS, ExpressionError, evaluate, names_in
-from .recipe import AxisModes, Range, Recipe
+from .recipe import MAX_CUTOFF_FRACTION, AxisModes, Range, Recipe
 from .rig import AXES, Rig, payload_mass
 from .sweep import SweepError, SweepValue, count_trials, expand, list_values, range_values
 from .trajectories import evaluate as evaluate_trajectory, natural_length
@@ -89,6 +89,17 @@ class _Compiler:
             rel = "negative" if col[i] < 0 else "zero"
             self.error(path, f"{self.trial_ref(i)}: {what} must be "
                        f"{'>= 0' if allow_zero else 'positive'} (got {col[i]:.6g}, {rel})")
+            raise _Failed
+
+    def below_nyquist(self, cutoff: np.ndarray, path: str) -> None:
+        """A filter cutoff below 0.4 x the control rate (0.8 of Nyquist; recipe.py)."""
+        top = MAX_CUTOFF_FRACTION * self.rig.control_rate
+        bad = cutoff >= top
+        if bad.any():
+            i = int(np.argmax(bad))
+            self.error(path, f"{self.trial_ref(i)}: cutoff {cutoff[i]:.6g} Hz must be below "
+                       f"{top:.6g} Hz, 0.4 x the control rate (Nyquist is "
+                       f"{self.rig.control_rate / 2:.6g} Hz)")
             raise _Failed
 
     def define(self, name: str, col: np.ndarray, path: str) -> None:
@@ -276,6 +287,7 @@ class _Compiler:
             cols["cutoff"] = self.resolve(spec.filter.cutoff, units.FREQUENCY,
                                           f"{path}.filter.cutoff")
             self.positive(cols["cutoff"], f"{path}.filter.cutoff", "cutoff")
+            self.below_nyquist(cols["cutoff"], f"{path}.filter.cutoff")
         travel = self.rig.axes[axis].travel
         pos_dim = self.dim_for("position", axis)
         if spec.limits is not None:

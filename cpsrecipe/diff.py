@@ -79,7 +79,10 @@ def _find_rig(as_path: Path, rig_ref: str, source) -> Path:
         target = None
     # a temporary copy (git textconv): git runs us at the top of the work tree
     for base in (Path.cwd(), Path.cwd() / "recipes"):
-        cand = (base / rig_ref).resolve()
+        try:
+            cand = (base / rig_ref).resolve()
+        except (OSError, RuntimeError, ValueError):  # a symlink loop, a NUL
+            continue
         if cand.is_file() and Path.cwd().resolve() in cand.parents:
             return cand
     return target if target is not None else resolve_rig_path(as_path, rig_ref, source)
@@ -89,9 +92,12 @@ def load_side(file: str | os.PathLike, as_path: Optional[str | os.PathLike] = No
     """Read one side of a diff; never raises for bad content (the error is kept)."""
     file = Path(file)
     shown = Path(as_path) if as_path is not None else file
-    if str(file) in NULL_FILES or not file.exists():
+    if str(file) in NULL_FILES or not os.path.lexists(file):
         return Side(str(shown), empty=True)
-    raw = file.read_bytes()
+    from .loading import read_text
+
+    # a device, FIFO or huge file is refused before it is read (exit 2), not read whole
+    raw = read_text(file, "trial list" if _is_trial_list(file) else "recipe")
     side = Side(str(shown), raw.decode("utf-8", "replace"))
     try:
         if _is_trial_list(shown) or _is_trial_list(file):

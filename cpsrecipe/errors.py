@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 class Location:
     """Where in a source file a value came from (1-based line and column)."""
 
-    file: str = "<input>"
+    file: str = ""             # "": a command-line option's value, not a file
     line: int | None = None
     column: int | None = None
 
@@ -26,16 +26,16 @@ class Location:
 
 @dataclass
 class InputError(Exception):
-    """A problem with user input: ``FILE:LINE:COL: key.path: message``."""
+    """A problem with user input: ``FILE:LINE:COL: key.path: message``, ``PATH: option:
+    message`` for a path, ``option: message`` for an option's value."""
 
     message: str
     key: str = ""
     location: Location = field(default_factory=Location)
 
     def __str__(self) -> str:
-        where = str(self.location)
-        key = f" {self.key}:" if self.key else ""
-        return f"{where}:{key} {self.message}"
+        parts = [p for p in (str(self.location), self.key) if p]
+        return ": ".join(parts + [self.message])
 
 
 class InputErrors(Exception):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -18,6 +19,7 @@ import yaml
 from pydantic import BaseModel, ValidationError
 
 from .errors import InputError, InputErrors, Location, close_matches
+from .outputs import SYSTEM_FOLDERS, check_output, write_atomic  # noqa: F401 - (outputs.py)
 from .recipe import Recipe
 from .rig import Rig
 from .yamlsource import (MAX_BYTES, RECIPE_MAX_BYTES, RECIPE_MAX_NODES, SourceMap, join_path,
@@ -220,16 +222,39 @@ def validation_errors(exc: ValidationError, data: Any, source: SourceMap,
     return InputErrors([found[k] for k in keep])
 
 
-def non_finite(data: Any, source: SourceMap) -> None:
-    """Refuse YAML's .nan and .inf anywhere (and --set values): no field means them."""
+_UNTEXT = re.compile("[\x00\ud800-\udfff]")
+
+
+def _text_problem(text: str) -> str | None:
+    """What makes a string unusable as text: a NUL (written ``"\\0"``) or a lone
+    surrogate (``"\\ud800"``), which no file, HDF5 attribute or terminal can hold."""
+    m = _UNTEXT.search(text)
+    if m is None:
+        return None
+    if m.group() == "\x00":
+        return "a NUL character (\\0) is not allowed in text"
+    return f"a lone surrogate (\\u{ord(m.group()):04x}) is not a character; text must be valid Unicode"
+
+
+def unusable_values(data: Any, source: SourceMap) -> None:
+    """Refuse YAML's .nan and .inf anywhere (and --set values): no field means them;
+    and text no file can hold (a NUL, a lone surrogate), in values and in keys."""
     found, stack = [], [(data, ())]
     while stack:
         node, path = stack.pop()
+        problem = _text_problem(node) if isinstance(node, str) else None
         if isinstance(node, float) and not math.isfinite(node):
             found.append(InputError(f"{node!r} is not a finite number", key=join_path(path),
                                     location=source.locate(path)))
+        elif problem:
+            found.append(InputError(problem, key=join_path(path), location=source.locate(path)))
         elif isinstance(node, dict):
-            stack += [(v, path + (k,)) for k, v in node.items()]
+            for k in node:
+                if isinstance(k, str) and _text_problem(k):
+                    found.append(InputError(f"key {ascii(k)}: {_text_problem(k)}",
+                                            key=join_path(path), location=source.locate(path)))
+            stack += [(v, path + (k,)) for k, v in node.items() if not
+                      (isinstance(k, str) and _text_problem(k))]
         elif isinstance(node, list):
             stack += [(v, path + (i,)) for i, v in enumerate(node)]
     if found:
@@ -240,7 +265,7 @@ def validate(model: type[BaseModel], data: Any, source: SourceMap, *, attach_sou
     if not isinstance(data, dict):
         raise InputError("expected a mapping of keys at the top level",
                          location=Location(source.file, 1, 1))
-    non_finite(data, source)
+    unusable_values(data, source)
     try:
         return model.model_validate({**data, "source": source} if attach_source else data)
     except ValidationError as exc:
@@ -271,12 +296,31 @@ def resolve_rig_path(recipe_path: Path, rig_ref: str, source: SourceMap) -> Path
     if not rig_ref or os.path.isabs(rig_ref) or rig_ref.startswith("~"):
         raise InputError("rig must be a path relative to the recipe (e.g. rigs/isu-4axis.yaml)",
                          key="rig", location=where)
-    target = (recipe_path.parent / rig_ref).resolve()
+    try:
+        target = (recipe_path.parent / rig_ref).resolve()
+    except (OSError, RuntimeError):  # a symlink loop
+        raise InputError(f"rig path {rig_ref!r} is a symlink loop", key="rig",
+                         location=where) from None
     root = project_root(recipe_path)
     if root not in target.parents:
         raise InputError(f"rig path {rig_ref!r} leaves the project folder {root}", key="rig",
                          location=where)
     return target
+
+
+def rig_of(recipe_path: Path) -> Path | None:
+    """The rig file a recipe names, or None if the recipe or its ``rig:`` cannot be read
+    (the load that follows reports why): for refusing outputs that are inputs."""
+    try:
+        raw = read_text(Path(recipe_path), "recipe", RECIPE_MAX_BYTES)
+        data, source = parse_yaml(raw, file=str(recipe_path), max_bytes=RECIPE_MAX_BYTES,
+                                  max_nodes=RECIPE_MAX_NODES)
+        ref = data.get("rig") if isinstance(data, dict) else None
+        if not isinstance(ref, str) or _text_problem(ref):
+            return None
+        return resolve_rig_path(Path(recipe_path), ref, source)
+    except InputError:
+        return None
 
 
 def load(recipe_path: str | os.PathLike, overrides: list[str] | tuple[str, ...] = ()) -> Loaded:
@@ -320,50 +364,3 @@ def dump_trials(trials, fmt: str = "yaml") -> str:
     return "# cps trial list: generated by `cps compile`; do not edit by hand\n" + \
         yaml.safe_dump(data, sort_keys=False, width=100, allow_unicode=True)
 
-
-SYSTEM_FOLDERS = ("/dev", "/proc", "/sys")
-
-
-def check_output(path: Path, key: str = "-o", *, folder_must_exist: bool = True) -> None:
-    """Refuse an output path before any work: an existing non-regular file (a device,
-    FIFO, folder or symlink), a path under /dev, /proc or /sys, a missing folder."""
-    import stat
-
-    where = Location(str(path))
-    if os.path.lexists(path):
-        st = path.lstat()
-        if not stat.S_ISREG(st.st_mode):
-            kind = "a symlink" if stat.S_ISLNK(st.st_mode) else "a folder" \
-                if stat.S_ISDIR(st.st_mode) else "a device or special file"
-            raise InputError(f"output path exists and is not a regular file ({kind})", key=key,
-                             location=where)
-    try:
-        resolved = str(Path(path).resolve())
-    except (OSError, RuntimeError) as exc:  # symlink loops
-        raise InputError(f"cannot resolve output path: {exc}", key=key, location=where) from None
-    for system in SYSTEM_FOLDERS:
-        if resolved == system or resolved.startswith(system + "/"):
-            raise InputError(f"output path is inside {system}, a system folder", key=key,
-                             location=where)
-    directory = path.parent if str(path.parent) else Path(".")
-    if folder_must_exist and not directory.is_dir():
-        raise InputError("output folder does not exist", key=key, location=where)
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temporary file: whole or not at all."""
-    import tempfile
-
-    check_output(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=directory)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise

@@ -122,11 +122,29 @@ class ExtraTerm(Strict):
     factor: Literal["1", "cos(theta)", "sin(theta)"] = "1"
 
 
+#: Highest Butterworth order: the shared controller kernel holds 4 second-order sections
+#: per axis (runtime/plan.py MAX_SECTIONS); scipy's sections stay well conditioned far
+#: beyond (orders 1-16 match the closed-form |H| to 1e-9 at cutoffs 1e-4..0.45 of the rate).
+MAX_FILTER_ORDER = 8
+#: The cutoff must stay below this fraction of the control rate (0.8 of Nyquist): at
+#: Nyquist the digital filter removes nothing, and the design fails at or above it.
+MAX_CUTOFF_FRACTION = 0.4
+
+
 class ForceFilter(Strict):
-    """Causal low-pass Butterworth on the load driving the passive axis (section 2.4)."""
+    """Causal low-pass Butterworth on the load driving the passive axis (section 2.4:
+    4th order, 10 Hz).  ``order`` 1-8; ``cutoff`` below 0.4 x the rig's control rate."""
 
     cutoff: Value
     order: PositiveInt = 4
+
+    @field_validator("order")
+    @classmethod
+    def _order_fits_the_kernel(cls, v):
+        if v > MAX_FILTER_ORDER:
+            raise ValueError(f"order {v} is above {MAX_FILTER_ORDER}: the controller runs "
+                             f"at most {MAX_FILTER_ORDER // 2} second-order sections")
+        return v
 
 
 class Passive(Strict):

@@ -191,7 +191,7 @@ def analyze_command(results: Path, *, inertia: Optional[Path] = None, drag: Opti
         if not console.is_terminal:
             console = Console(highlight=False, soft_wrap=True, width=160)
     if output is not None and output.suffix.lower() != ".csv":
-        raise InputError("the table must end in .csv", key="-o")
+        raise InputError("the table must end in .csv", key="-o", location=Location(str(output)))
     try:
         table = analyze(results, inertia=inertia, drag=drag, settings=settings or Settings())
     except ResultsError as exc:

@@ -159,6 +159,54 @@ class _DaskPool:
             self.cluster.close()
 
 
+def machine_cores() -> int:
+    """The cores this process may run on (its affinity set, else the machine's)."""
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return max(1, os.cpu_count() or 1)
+
+
+def capped_workers(workers: int, oversubscribe: bool, report: Callable[[str], None]) -> int:
+    """Local workers beyond the machine's cores only compete for them (and each holds a
+    simulator's memory): capped at the cores, saying so, unless ``oversubscribe``."""
+    cores = machine_cores()
+    if workers <= cores or oversubscribe:
+        return workers
+    report(f"--workers: {workers} capped at {cores}, the cores of this machine "
+           f"(--oversubscribe starts them all)")
+    return cores
+
+
+def check_scheduler(scheduler: str) -> None:
+    """``local`` or ``tcp://HOST:PORT`` (``tls://`` too) that accepts a connection: refused
+    at once, before Dask is imported, instead of a 20 s connection timeout."""
+    import socket
+    from urllib.parse import urlsplit
+
+    from ..errors import InputError
+
+    if scheduler == "local":
+        return
+    usage = "give tcp://HOST:PORT (a Dask scheduler, e.g. tcp://10.0.0.5:8786) or 'local'"
+    try:
+        url = urlsplit(scheduler)
+        host, port = url.hostname, url.port
+    except ValueError:
+        raise InputError(f"{scheduler!r} is not a scheduler address; {usage}",
+                         key="--scheduler") from None
+    if url.scheme not in ("tcp", "tls") or not host or port is None:
+        raise InputError(f"{scheduler!r} is not a scheduler address; {usage}", key="--scheduler")
+    try:
+        socket.create_connection((host, port), timeout=5).close()
+    except OSError as exc:
+        reason = exc.strerror or type(exc).__name__.replace("Error", " error").strip()
+        raise InputError(f"no Dask scheduler answers at {scheduler} ({reason}); start one "
+                         f"(dask scheduler) or use --scheduler local", key="--scheduler") from None
+
+
 def make_pool(workers: int, scheduler: Optional[str]):
     """Worker processes (or a Dask client), started at once: ``cps run`` makes the pool
     before it compiles the recipe, so the workers' start-up overlaps the compile."""

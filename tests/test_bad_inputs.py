@@ -80,6 +80,16 @@ def _generated(project: Path) -> dict[str, tuple[list[str], str]]:
     rig_link.write_text((CORPUS / "path-rig-folder.yaml").read_text()
                         .replace("rig: rigs\n", "rig: rigs/link-to-dev-zero.yaml\n"))
     (work / "folder.trials.yaml").mkdir()
+    # a rig path that is a symlink loop; -o a hard link of the recipe; -o a read-only file
+    (work / "rigs" / "loop-a.yaml").symlink_to("loop-b.yaml")
+    (work / "rigs" / "loop-b.yaml").symlink_to("loop-a.yaml")
+    loop = work / "rig-symlink-loop.yaml"
+    loop.write_text((CORPUS / "path-rig-folder.yaml").read_text()
+                    .replace("rig: rigs\n", "rig: rigs/loop-a.yaml\n"))
+    os.link(work / "out-compile-dev-zero.yaml", work / "hard-link.yaml")
+    read_only = work / "read-only.trials.yaml"
+    read_only.write_text("precious\n")
+    read_only.chmod(0o444)
     return {
         "huge-50mb": (["check", big.name], f"{big.name}:1:1: recipe file is {size:,} bytes; "
                       "the limit is 512,000"),
@@ -97,6 +107,15 @@ def _generated(project: Path) -> dict[str, tuple[list[str], str]]:
                                          "folder.trials.yaml"],
                                         "folder.trials.yaml: -o: output path exists and is not "
                                         "a regular file (a folder)"),
+        "rig-symlink-loop": (["check", loop.name], f"{loop.name}:3:1: rig: rig path "
+                             "'rigs/loop-a.yaml' is a symlink loop"),
+        "out-compile-hard-link": (["compile", "out-compile-dev-zero.yaml", "-o", "hard-link.yaml",
+                                   "--force"], "hard-link.yaml: -o: output is the recipe "
+                                  "out-compile-dev-zero.yaml, an input of this command; write to "
+                                  "another file"),
+        "out-compile-read-only": (["compile", "out-compile-dev-zero.yaml", "-o", read_only.name,
+                                   "--force"], f"{read_only.name}: -o: output file is read-only; "
+                                  "it is not replaced"),
     }
 
 
@@ -183,7 +202,8 @@ def _argv(name: str) -> list[str]:
 
 CASES = sorted(p.stem for p in CORPUS.glob("*.expected"))
 GENERATED = ["huge-50mb", "huge-600kb", "flow-list-500kb", "fifo", "link-to-dev-zero",
-             "rig-link-to-dev-zero", "out-compile-existing-folder"]
+             "rig-link-to-dev-zero", "out-compile-existing-folder", "rig-symlink-loop",
+             "out-compile-hard-link", "out-compile-read-only"]
 
 
 @pytest.fixture(scope="module")
@@ -285,7 +305,8 @@ def test_bad_input_fails_cleanly(corpus_run, name: str):
         expected = expected_file.read_text(encoding="utf-8").splitlines()[0]
     assert first == expected, shown
     if not (CORPUS / f"{name}.args").exists() and name not in (
-            "fifo", "link-to-dev-zero", "out-compile-existing-folder"):
+            "fifo", "link-to-dev-zero", "out-compile-existing-folder", "out-compile-hard-link",
+            "out-compile-read-only"):
         assert LOCATED.match(first), f"no FILE:LINE:COL in {first!r}"
         if not name.startswith(NO_KEY):
             assert KEYED.match(first), f"no key in {first!r}"

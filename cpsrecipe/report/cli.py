@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 from typing import Optional
 
@@ -27,7 +26,7 @@ def report_command(results: Path, output: Optional[Path], *, inertia: Optional[P
     from . import write_report
 
     if output is not None and output.suffix.lower() not in (".html", ".htm"):
-        raise InputError("the report must end in .html", key="-o")
+        raise InputError("the report must end in .html", key="-o", location=Location(str(output)))
     if inertia is None and drag is None:
         stored = stored_corrections(results)
         if stored:
@@ -38,9 +37,6 @@ def report_command(results: Path, output: Optional[Path], *, inertia: Optional[P
         out, rep = write_report(results, output, inertia=inertia, drag=drag, settings=settings)
     except ResultsError as exc:
         raise InputError(str(exc), location=Location(str(results))) from None
-    mask = os.umask(0)
-    os.umask(mask)
-    os.chmod(out, 0o666 & ~mask)  # a page to share (the atomic writer makes 0600 temporaries)
     print(f"{out}: {len(rep.blocks)} figures ({', '.join(b.key for b in rep.blocks)}), "
           f"{len(rep.table.rows)} trials")
     for e in rep.errors:
