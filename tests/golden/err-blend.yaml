@@ -8,7 +8,7 @@ axes:
   theta:
     start: active
     active: {trajectory: sine, amplitude: 10 deg, frequency: 1 Hz, phase: 90 deg}
-    passive: {inertia: 0.001 kg m^2}
+    passive: {inertia: 0.002 kg m^2}   # clears the loop gain margin (docs/stability.md)
     switches:
       - {to: passive, at: 90 deg}
       - {to: active, at: 135 deg, blend: 0.9 s}

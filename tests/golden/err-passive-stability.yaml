@@ -1,4 +1,5 @@
-# Golden error: passive stiffness too high for the control rate
+# Golden error: passive stiffness too high for the control rate (56 Hz: the loop with the
+# rig's lag is unstable too)
 recipe: golden-err-passive-stability
 rig: ../../recipes/rigs/isu-4axis.yaml
 model: {profile: NACA0012, chord: 7.62 cm, span: 15.2 cm}
