@@ -410,7 +410,7 @@ def report(results: dict) -> None:
               f"{t['timing_step_max_s'] * 1e6:.0f} us, {t['timing_missed_deadlines']:.0f} missed "
               f"deadlines; force->command lag p50/p99 {loco['force_to_command_lag_ms']['p50']:.2f}/"
               f"{loco['force_to_command_lag_ms']['p99']:.2f} ms"
-              + (f"; {t['exit_reason']}" if t.get("exit_reason") else ""))
+              + (f"; {t['exit_reason']}" if t.get("status") != "complete" else ""))
     elif daq:
         print(f"daq         {json.dumps(daq)[:300]}")
     for how, f in daq.get("estop", {}).items():

@@ -6,7 +6,6 @@ file) on any machine.  Runs are real time and kept to a few seconds each.
 
 from __future__ import annotations
 
-import os
 import shutil
 import signal
 import subprocess
@@ -18,12 +17,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cpsrecipe.loading import compile_file, load_rig
+from cpsrecipe.loading import compile_file
 from cpsrecipe.runtime import kernel as K
 from cpsrecipe.runtime import runner as R
 from cpsrecipe.runtime.daq.backend import DaqBackend
 from cpsrecipe.runtime.plan import trial_plan
 from cpsrecipe.runtime.store import open_results, read_trial
+from helpers.emulated_runs import make_project
 from helpers.teensy_emulator import TeensyEmulator
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -59,10 +59,7 @@ piv:
 
 @pytest.fixture()
 def project(tmp_path: Path) -> Path:
-    (tmp_path / "pyproject.toml").write_text("")
-    (tmp_path / "rigs").mkdir()
-    shutil.copy(ROOT / "recipes" / "rigs" / "isu-4axis.yaml", tmp_path / "rigs")
-    shutil.copy(ROOT / "recipes" / "locomotion.yaml", tmp_path)
+    shutil.copy(ROOT / "recipes" / "locomotion.yaml", make_project(tmp_path))
     return tmp_path
 
 
@@ -290,4 +287,4 @@ def test_cps_estop_from_a_second_terminal(project):
     cleared = cps("estop", "--clear", "--dir", project, cwd=project)
     assert cleared.returncode == 0 and not (project / "ESTOP").exists()
     none = cps("estop", "--dir", project, cwd=project)
-    assert none.returncode == 1 and "no running cps" in none.stderr
+    assert none.returncode == 2 and "no running cps" in none.stderr      # nothing to stop: invalid
