@@ -104,6 +104,8 @@ def resolution_rule(full_rig: Rig, chosen: dict[str, str]):
                                     f"{describe(full_rig, name, chosen.get(name))}", trial=i)
             lo, hi = commanded_ranges(ctx, name)
             step = position_step(cmap, np.maximum(lo, hi))
+            p0, p1 = axis.command.position   # outside it, command_frequency (or the travel) tells
+            step[(lo < p0 - 1e-12) | (hi > p1 + 1e-12)] = 0.0
             for i, limit in _over_limit(full_rig, name, chosen.get(name), lo, hi, step):
                 yield Violation(path, f"{name} command resolution {step[i] * k:.3g} {unit} over "
                                 f"the commanded range [{lo[i] * k:.4g}, {hi[i] * k:.4g}] {unit} "
@@ -116,18 +118,20 @@ def resolution_rule(full_rig: Rig, chosen: dict[str, str]):
 
 def _over_limit(rig: Rig, name: str, selected: Optional[str], lo, hi, step):
     """(trial, limit) of each trial whose command step ``step`` is above its range's
-    ``resolution_limit`` -- or above that of another named range that covers its
-    positions within its own limit: a trial uses the finest range that fits (the vawt
-    needs the continuous range's coarse steps; a 15 deg pitch does not)."""
-    own = rig.axes[name].command_map(selected).resolution_limit
+    ``resolution_limit`` -- or above the default range's, when the default range covers
+    its positions within that limit: a range coarser than the default is for what the
+    default cannot reach (the vawt's turns need the continuous range; a 15 deg pitch
+    does not)."""
+    axis = rig.axes[name]
+    own = axis.command_map(selected).resolution_limit
     worst = np.full(step.shape, np.inf if own is None else own)
-    for range_name, other in rig.axes[name].command_ranges().items():
-        if range_name == selected or other.resolution_limit is None:
-            continue
-        (p0, p1), limit = other.position, other.resolution_limit
-        fits = (lo >= p0 - 1e-12) & (hi <= p1 + 1e-12) & \
-            (position_step(_row(other), np.maximum(lo, hi)) <= limit)
-        worst = np.where(fits, np.minimum(worst, limit), worst)
+    if axis.command_ranges() and selected not in (None, axis.command.default):
+        default = axis.command_map()
+        if default.resolution_limit is not None:
+            (p0, p1), limit = default.position, default.resolution_limit
+            fits = (lo >= p0 - 1e-12) & (hi <= p1 + 1e-12) & \
+                (position_step(_row(default), np.maximum(lo, hi)) <= limit)
+            worst = np.where(fits, np.minimum(worst, limit), worst)
     for i in np.flatnonzero(step > worst * (1 + 1e-9)).tolist():
         yield i, float(worst[i])
 

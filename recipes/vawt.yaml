@@ -34,13 +34,14 @@ trial:
 axes:
   X:
     active: {trajectory: orbit, radius: R, frequency: f_orb, ramp_cycles: n_ramp}   # X = R sin(psi) (eq. 20)
+    command_range: orbit       # +-0.3 m: 0.064 mm steps (the whole stroke's 0.16 mm load the sensor)
   Y:
     active: {trajectory: orbit, radius: R, frequency: f_orb, ramp_cycles: n_ramp}   # Y = R cos(psi) (eq. 20)
   Z: locked                    # section 4.2
   theta:
     # Theta = psi + theta0 sin(psi) (eq. 21), psi the orbital phase
     # ~13 turns: the rig file's +-16 rev range (the drive set to it: --drive-ranges
-    # theta=continuous), whose counter steps are 1.4-2.6 deg over these positions
+    # X=orbit,theta=continuous), whose counter steps are 0.10-0.56 deg over these positions
     command_range: continuous
     active:
       trajectory: expression

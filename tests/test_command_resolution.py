@@ -125,11 +125,17 @@ def test_the_rig_file_names_theta_ranges_with_a_default():
     assert driven.axes["theta"].command_ranges() == {}
 
 
+def one_map(text: str, default: str, command: str) -> str:
+    """The rig file's text with the named ranges (whose default is ``default``) replaced
+    by ``command:`` as given."""
+    start = text.index(f"    command:\n      default: {default}")
+    end = text.index("\n    servo:", start)
+    return text[:start] + f"    command: {command}" + text[end:]
+
+
 def test_a_rig_file_with_one_map_per_axis_still_reads(tmp_path):
-    old = RIG_TEXT.split("    command:\n      default: pitch")[0]
-    rest = RIG_TEXT.split("    command:\n      default: pitch", 1)[1]
-    rest = rest[rest.index("\n    servo:"):]
-    text = old + "    command: {position: [-16 rev, 16 rev], frequency: [5 kHz, 10 kHz]}" + rest
+    text = one_map(RIG_TEXT, "pitch", "{position: [-16 rev, 16 rev], frequency: [5 kHz, 10 kHz]}")
+    text = one_map(text, "stroke", "{position: [-1.35 m, 1.35 m], frequency: [1 kHz, 6 kHz]}")
     (tmp_path / "rigs").mkdir()
     (tmp_path / "rigs" / "old.yaml").write_text(text)
     rig, _ = load_rig(tmp_path / "rigs" / "old.yaml")
@@ -151,10 +157,7 @@ def test_a_rig_file_with_one_map_per_axis_still_reads(tmp_path):
      "angle"),
 ])
 def test_a_bad_range_is_a_clear_rig_error(tmp_path, command, message):
-    start = RIG_TEXT.index("    command:\n      default: pitch")
-    end = RIG_TEXT.index("\n    servo:", start)
-    text = RIG_TEXT[:start] + f"    command: {command}" + RIG_TEXT[end:]
-    (tmp_path / "bad.yaml").write_text(text)
+    (tmp_path / "bad.yaml").write_text(one_map(RIG_TEXT, "pitch", command))
     with pytest.raises((InputError, InputErrors)) as exc:
         load_rig(tmp_path / "bad.yaml")
     assert message in str(exc.value) and "axes.theta.command" in str(exc.value)
@@ -162,18 +165,20 @@ def test_a_bad_range_is_a_clear_rig_error(tmp_path, command, message):
 
 # --- the compiler ------------------------------------------------------------------------------
 def test_the_trial_list_records_each_axis_range():
-    assert compile_recipe(recipe(pitch()), RIG).command_ranges == {"theta": "pitch"}
+    assert compile_recipe(recipe(pitch()), RIG).command_ranges == {"X": "stroke", "theta": "pitch"}
     spin = compile_recipe(recipe({"theta": {"locked": {"at": "3 rev"},
                                             "command_range": "continuous"}}), RIG)
-    assert spin.command_ranges == {"theta": "continuous"}
+    assert spin.command_ranges == {"X": "stroke", "theta": "continuous"}
 
 
 def test_a_coarse_range_fails_naming_the_resolution_the_limit_and_the_fix():
     with pytest.raises(InputErrors) as exc:
         compile_recipe(recipe(pitch(command_range="continuous")), RIG)
     text = str(exc.value)
-    assert ("theta command resolution 2.6 deg over the commanded range [-15, 15] deg exceeds "
-            "the rig limit 0.1 deg") in text
+    # +-16 rev over 1-6 kHz: 0.567 deg a level at 15 deg (3.52 kHz), against the default
+    # range's limit, which covers the motion
+    assert ("theta command resolution 0.567 deg over the commanded range [-15, 15] deg exceeds "
+            "the rig limit 0.1 deg (command range continuous (-5760..5760 deg over 1-6 kHz))") in text
     assert "select a narrower command range: axes.theta.command_range: pitch (0.0586 deg)" in text
     assert "trial 0000" in text
 
@@ -189,7 +194,7 @@ def test_an_unknown_range_lists_the_rig_files_ranges():
     with pytest.raises(InputErrors) as exc:
         compile_recipe(recipe(pitch(command_range="fine")), RIG)
     assert "theta has no command range 'fine'; the rig file names pitch (-120..120 deg over " \
-           "5-10 kHz), continuous (-5760..5760 deg over 5-10 kHz)" in str(exc.value)
+           "5-10 kHz), continuous (-5760..5760 deg over 1-6 kHz)" in str(exc.value)
 
 
 def _theta_step(path: Path) -> tuple[str, float]:
@@ -203,10 +208,12 @@ def _theta_step(path: Path) -> tuple[str, float]:
 @pytest.mark.parametrize("path", SHIPPED, ids=lambda p: p.stem)
 def test_every_shipped_recipe_commands_theta_finely_enough(path):
     """<= 0.1 deg for every recipe that does not turn continuously (issue 13); the vawt
-    turns ~13 times over the +-16 rev range, at 1.4-2.6 deg."""
+    turns ~13 times over the +-16 rev range, at 0.10-0.56 deg (the worst at 0, 3.5 kHz:
+    2 (3.5 kHz)^2 / 100 MHz x 32 rev / 5 kHz)."""
     name, step = _theta_step(path)
     if path.stem == "vawt":
-        assert name == "continuous" and step == pytest.approx(2.59 * DEG, rel=0.01)
+        assert name == "continuous"
+        assert step == pytest.approx(2 * 3500 ** 2 / (TB + 7000) * 32 * 360 / 5000 * DEG, rel=1e-3)
     else:
         assert name == "pitch" and step <= 0.1 * DEG
 
@@ -222,17 +229,17 @@ def test_drive_ranges_are_axis_equals_name():
 
 
 def test_a_daq_run_needs_the_drive_set_to_the_trials_range():
-    rig = RIG.driven({"theta": "pitch"})
-    assert check_drive_ranges({"theta": "pitch"}, rig, ["theta=pitch"], emulated=False) == \
-        {"theta": "pitch"}
+    used = {"X": "stroke", "theta": "pitch"}
+    rig = RIG.driven(used)
+    assert check_drive_ranges(used, rig, ["X=stroke,theta=pitch"], emulated=False) == used
     with pytest.raises(InputError, match="theta's drive range is not confirmed"):
-        check_drive_ranges({"theta": "pitch"}, rig, None, emulated=False)
+        check_drive_ranges(used, rig, ["X=stroke"], emulated=False)
     # the emulated drives are set to what the trials use
-    assert check_drive_ranges({"theta": "pitch"}, rig, None, emulated=True) == {"theta": "pitch"}
+    assert check_drive_ranges(used, rig, None, emulated=True) == used
     with pytest.raises(InputError, match="the theta drive is set to 'continuous'"):
-        check_drive_ranges({"theta": "pitch"}, rig, ["theta=continuous"], emulated=True)
-    with pytest.raises(InputError, match="X has one command map"):
-        check_drive_ranges({"theta": "pitch"}, rig, ["X=pitch", "theta=pitch"], emulated=True)
+        check_drive_ranges(used, rig, ["theta=continuous"], emulated=True)
+    with pytest.raises(InputError, match="Y has one command map"):
+        check_drive_ranges(used, rig, ["Y=pitch", "theta=pitch"], emulated=True)
 
 
 def _cps(*args, cwd: Path) -> subprocess.CompletedProcess:
@@ -242,10 +249,10 @@ def _cps(*args, cwd: Path) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize("args, first", [
-    (("--device", "Dev1"), "--drive-ranges: theta's drive range is not confirmed: the trials "
-                           "drive theta over its command range 'pitch' (-120..120 deg over "
-                           "5-10 kHz); set the drive to it (ClearPath MSP) and pass "
-                           "--drive-ranges theta=pitch"),
+    (("--device", "Dev1", "--drive-ranges", "X=stroke"),
+     "--drive-ranges: theta's drive range is not confirmed: the trials drive theta over its "
+     "command range 'pitch' (-120..120 deg over 5-10 kHz); set the drive to it (ClearPath "
+     "MSP) and pass --drive-ranges theta=pitch"),
     (("--device", "emulated", "--drive-ranges", "theta=continuous"),
      "--drive-ranges: the theta drive is set to 'continuous' (--drive-ranges) but the trials "
      "drive theta over 'pitch'"),
@@ -287,3 +294,40 @@ def test_the_sim_drives_and_records_the_counter_level():
     assert moving.size > 0
     # the encoder follows the staircase: within a level and the servo's lag of the command
     assert np.abs(data["measured"][:, 3] - cmd).max() < 0.2 * DEG
+
+
+def test_the_staircase_reaches_the_sensor_as_the_servo_model_predicts():
+    """In air, theta 30 deg at 1.5 Hz on the pitch range: the command's counter levels
+    (uniform error of +-half a level, ~white at 4 levels a step) pass the drives' 4 ms
+    smoothing and the 40 Hz servo to the payload's inertia.  Their Mz, beyond the
+    commanded inertia load, matches the continuous-time estimate
+    I sqrt(int |s^2 H(s)|^2 S_e df), S_e = (step^2 / 12) / (rate / 2), within 30 %."""
+    from cpsrecipe.rig import payload_mass
+    from cpsrecipe.runtime.sim.backend import SimBackend
+    from cpsrecipe.runtime.supervisor import Run, supervise
+
+    rig = RIG.driven({"theta": "pitch"})
+    axes = {"theta": {"active": {"trajectory": "cosine", "amplitude": "30 deg",
+                                 "frequency": "1.5 Hz"}}}
+    trials = compile_recipe(recipe(axes), RIG).trials
+    out = []
+    assert supervise(Run(rig, SimBackend(rig, RIG_PATH.parent, seed=5), trials, out.append)) is None
+    d = out[0].segment.data
+    inertia = payload_mass(RIG, "theta")
+    lag, start = int(round(RIG.lag / rig.dt)), int(round(2.0 / rig.dt))
+    acc = d["acceleration"][start - lag: len(d["load"]) - lag, 3].astype(float)
+    resid = d["load"][start:, 5] + inertia * acc
+    # the estimate: levels over the cosine's positions, the servo and smoothing of the rig file
+    cmap = (*rig.axes["theta"].command.position, *rig.axes["theta"].command.frequency)
+    theta = 30 * DEG * np.cos(np.linspace(0, 2 * math.pi, 1001))
+    step_rms = float(np.sqrt(np.mean(position_step(cmap, theta) ** 2)))
+    w, z, tau, rate = 2 * math.pi * 40, 0.7, 0.004, 1000.0
+    f = np.linspace(0.01, rate / 2, 100001)
+    s = 2j * math.pi * f
+    accel = s ** 2 * w ** 2 / (s ** 2 + 2 * z * w * s + w ** 2) / (1 + s * tau)
+    staircase = inertia * math.sqrt(np.trapezoid(np.abs(accel) ** 2, f) * step_rms ** 2 / 12
+                                    / (rate / 2))
+    sensor = 0.2 * 2e-3 / 2          # 0.2 N m/V x 2 mV over 4 samples
+    expected = math.hypot(staircase, sensor)
+    assert float(np.std(resid)) == pytest.approx(expected, rel=0.3), (np.std(resid), expected)
+    assert staircase > 2 * sensor     # what the test is about: the levels, not the noise

@@ -168,7 +168,12 @@ def test_freqout_and_resolution():
     assert min(freqs) == 6250.0 and max(freqs) == 20e6 and len(freqs) == 40      # 48 less the 10/20 MHz duplicates
     row = lambda a: np.array([*RIG.axes[a].command.position, *RIG.axes[a].command.frequency])  # noqa: E731
     assert command_resolution(row("X")) == pytest.approx(2 * 6000 ** 2 / 100e6 * 2.7 / 5000, rel=1e-3)
-    assert np.degrees(command_resolution(row("theta"))) > 4          # 32 rev over 5 kHz: coarse
+    # theta's default range (pitch): 240 deg over 5 kHz, 2 f^2 / 100 MHz at 10 kHz
+    assert np.degrees(command_resolution(row("theta"))) == pytest.approx(
+        2 * 10000 ** 2 / 100e6 * 240 / 5000, rel=1e-3)
+    wide = RIG.axes["theta"].command_map("continuous")   # 32 rev over 1-6 kHz
+    assert np.degrees(command_resolution(np.array([*wide.position, *wide.frequency]))) == \
+        pytest.approx(2 * 6000 ** 2 / 100e6 * 32 * 360 / 5000, rel=1e-3)
 
 
 def test_encoder_scale():

@@ -253,7 +253,8 @@ def test_vawt_numbers():
     lead = np.cos(th - np.arctan2(vy, vx) + math.radians(8) * np.sin(psi))[moving]
     np.testing.assert_allclose(lead, 1.0, atol=1e-6)
     # the blade turns once per orbit: the whole trial stays inside the theta command range
-    lo, hi = compile_file(RECIPES / "vawt.yaml")[0].rig.axes["theta"].command.position
+    loaded, trials = compile_file(RECIPES / "vawt.yaml")   # over the range the recipe selects
+    lo, hi = loaded.rig.axes["theta"].command_map(trials.command_ranges["theta"]).position
     assert lo <= th.min() and th.max() <= hi
 
 

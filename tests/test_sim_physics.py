@@ -20,6 +20,7 @@ import pytest
 from cpsrecipe.compiler import compile_recipe
 from cpsrecipe.loading import load_rig, validate
 from cpsrecipe.recipe import Recipe
+from cpsrecipe.resolution import position_step
 from cpsrecipe.rig import AXES, LOAD_CHANNELS, payload_mass
 from cpsrecipe.runtime.runner import run_source, run_trials
 from cpsrecipe.runtime.sim.backend import SimBackend
@@ -136,9 +137,11 @@ def test_in_air_load_is_payload_inertia_and_tare_removes_bias(sine_run):
     # from the zero-order-hold ripple (measured fit: -0.6 %): 3 % is ample
     assert coef == pytest.approx(I, rel=3e-2)
     resid = mz + I * acc
-    # Mz noise: 0.2 N m/V x 2 mV / sqrt(4 samples) = 0.2 mN m per step; allow 2x
-    assert np.std(resid) < 4e-4
-    assert np.std(I * acc) > 15 * np.std(resid)            # the inertia load dominates
+    # Mz noise: 0.2 N m/V x 2 mV / sqrt(4 samples) = 0.2 mN m per step, and the command's
+    # counter levels (0.055-0.063 deg here) through the drive and the payload's inertia:
+    # ~0.9 mN m (white-noise estimate, tests/test_command_resolution.py); allow 2 mN m
+    assert np.std(resid) < 2e-3
+    assert np.std(I * acc) > 3 * np.std(resid)             # the inertia load dominates
     # at rest (settle before the motion) the tared load is zero within the noise
     rest = load[: int(round(0.5 / DT)) - 5]
     sigma = rest.std(axis=0)
@@ -174,8 +177,11 @@ def test_same_seed_same_data_other_seed_other_noise():
     # the passive Y is driven by the (noisy) load, so it differs; the active theta does not
     assert not np.array_equal(da["command"][:, Y], dc["command"][:, Y])
     assert np.array_equal(da["command"][:, TH], dc["command"][:, TH])
-    # noise is noise: the two seeds' volts differ by about sqrt(2) x 2 mV RMS
-    diff = (da["volts"] - dc["volts"]).std()
+    # noise is noise: the two seeds' volts differ by about sqrt(2) x 2 mV RMS, until the
+    # passive Y's commands reach different counter levels (each step's inertia load differs)
+    parted = int(np.flatnonzero(da["command"][:, Y] != dc["command"][:, Y])[0])
+    assert parted > 20
+    diff = (da["volts"][: 4 * parted] - dc["volts"][: 4 * parted]).std()
     assert 0.5 * math.sqrt(2) * 2e-3 < diff < 2 * math.sqrt(2) * 2e-3
 
 
@@ -270,10 +276,13 @@ def test_run_trials_results_contract(tmp_path):
             assert set(np.unique(ds["axes/Y/mode"])) == {1}
             assert set(np.unique(ds["axes/theta/mode"])) == {2}
             assert set(np.unique(ds["axes/X/mode"])) == {0}
-            # the stored Y command is the trajectory (float32)
+            # the stored Y command is the counter level nearest the trajectory: within half
+            # a level (0.03 mm, cpsrecipe.resolution) and float32
             t = ds["time"] - trial.timeline.settle_before
             want_y = 0.01 * np.cos(2 * np.pi * trial.params["f"] * np.clip(t, 0, None))
-            np.testing.assert_allclose(ds["axes/Y/command"], want_y, atol=1e-7)
+            y_map = RIG.axes["Y"].command
+            half = 0.5 * position_step((*y_map.position, *y_map.frequency), 0.01)
+            np.testing.assert_allclose(ds["axes/Y/command"], want_y, atol=half + 1e-7)
             states = [e[1] for e in got["events"]]
             assert "RUNNING" in states and "SAVE" in states
             ev = f["trials"][got["id"]]["events"]      # read_trial returns it decoded

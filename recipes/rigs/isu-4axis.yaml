@@ -16,8 +16,14 @@ axes:
     max_speed: 4 m/s           # Table 1
     max_acceleration: 10 m/s^2 # assumed
     transmission: {lead: 75 mm, gearbox: 1}   # 75 mm/rev (Table 1)
-    command: {position: [-1.35 m, 1.35 m], frequency: [1 kHz, 6 kHz],  # section 2.4
-              resolution_limit: 0.5 mm}    # assumed; steps 0.13 mm at the centre, 0.39 at the top
+    # the 1-6 kHz band of section 2.4 over the whole stroke (0.13 mm a counter level at the
+    # centre, 0.39 mm at the top) or over +-0.3 m (0.029 / 0.086 mm: the vawt's orbit, whose
+    # coarser steps reach the F/T sensor as the payload's inertia)
+    command:
+      default: stroke
+      ranges:
+        stroke: {position: [-1.35 m, 1.35 m], frequency: [1 kHz, 6 kHz], resolution_limit: 0.5 mm}
+        orbit: {position: [-0.3 m, 0.3 m], frequency: [1 kHz, 6 kHz], resolution_limit: 0.1 mm}  # assumed
     servo: {bandwidth: 40 Hz, damping_ratio: 0.7}  # assumed (simulator): group delay 5.6 ms
     following_error: 5 mm      # assumed: |measured - command lag earlier|; simulator only (no encoder)
   Y:                           # transverse; ServoBelt LoopTrack
@@ -51,21 +57,25 @@ axes:
     max_acceleration: 10000 deg/s^2   # assumed
     transmission: {gearbox: 10}        # 10:1 (Table 1)
     encoder: {counts_per_rev: 20000}   # US Digital E3 (Table 1)
-    # The drive maps its 5-10 kHz band (section 2.4) onto one position range, set in
-    # ClearPath MSP; a recipe selects one (axes.theta.command_range, else the default) and
-    # `cps run --backend daq --drive-ranges theta=NAME` states what the drive is set to.
-    # One counter level (100 MHz, 2-tick steps) is 2 f^2 / 100 MHz in frequency, so
-    # pitch: 0.054 deg at the centre, 0.096 deg at 10 kHz; continuous: 2.6 / 4.6 deg.
+    # The drive maps a frequency band onto one position range, set in ClearPath MSP; a
+    # recipe selects one (axes.theta.command_range, else the default) and `cps run --backend
+    # daq --drive-ranges theta=NAME` states what the drive is set to.  One counter level
+    # (100 MHz, 2-tick steps) is 2 f^2 / 100 MHz in frequency (cpsrecipe/resolution.py):
+    # pitch, the 5-10 kHz band of section 2.4: 0.054 deg at the centre, 0.096 deg at 10 kHz.
+    # continuous: +-16 rev over 5-10 kHz would be 2.6 / 4.6 deg (5,000 levels in all), and
+    # each 2.6 deg level reaches the payload as an Mx spike that saturates the F/T sensor
+    # (the vawt, in the simulator); over 1-6 kHz (41,667 levels) it is 0.56 deg at the
+    # centre, 0.10 deg at 1 kHz, 1.7 deg at 6 kHz.
     command:
       default: pitch
       ranges:
         pitch:                 # pitching and passive pitch, up to +-120 deg (assumed range)
           {position: [-120 deg, 120 deg], frequency: [5 kHz, 10 kHz], resolution_limit: 0.1 deg}
-        continuous:            # many turns (the vawt); 1.2-4.6 deg steps (assumed range)
-          {position: [-16 rev, 16 rev], frequency: [5 kHz, 10 kHz], resolution_limit: 3 deg}
+        continuous:            # many turns (the vawt): range and band assumed
+          {position: [-16 rev, 16 rev], frequency: [1 kHz, 6 kHz], resolution_limit: 1 deg}
     servo: {bandwidth: 40 Hz, damping_ratio: 0.7}  # assumed
     following_error: 4 deg     # assumed: the encoder vs the command lag earlier; allows the
-                               # continuous range's command steps (2.6 deg at 7.5 kHz) + servo residual
+                               # continuous range's command steps (<= 1.7 deg) + servo residual
 
 ft_sensor:                     # ATI Mini40 IP65, 4000 Hz, +-10 V (section 2.1)
   model: ATI Mini40 IP65

@@ -52,15 +52,14 @@ from numba import njit
 from ...rig import AXES, Rig
 from ..sim import hydro as H
 from ..sim.loop import HYDRO_IDS, HYDRO_STATES, hydro_init, hydro_step, kinematics
-from ..sim.plant import (X_ACC, X_POS, X_VEL, noise_block, plant_params, sensor_load,
-                         sensor_volts, servo_step)
+from ..sim.plant import (DRIVE_FILTER_S, X_ACC, X_POS, X_VEL, drive_input, drive_transport,
+                         noise_block, plant_params, sensor_load, sensor_volts, servo_step)
 from .hardware import (HardwareError, HardwareTimeout, RigFault, RigIO, TriggerError,
                        coerce_counter_hz, position_of)
 
 THETA, Z = 3, 2
 SPIN_S = 0.0002        # the last 0.2 ms before a sample is due are spun, not slept
 MAX_CATCHUP_S = 5.0    # after a long idle, the plant (at rest) skips ahead
-DRIVE_FILTER_S = 0.004   # the emulated drive's input smoothing time constant
 LOG_ENTRIES = 200_000    # the hardware log keeps the last ~40 s of a 1 kHz loop
 
 
@@ -72,9 +71,8 @@ def plant_step(ps, delay, slot, cmd, smooth, alpha, u, phi, gamma, omega, zeta, 
     delay, the servos, flow, payload, sensor volts of the step's samples.  A ``held``
     axis (Z under its brake, a stalled servo) stays at ``held_pos``."""
     for i in range(4):
-        smooth[i] += alpha * (cmd[i] - smooth[i])
         u[i] = delay[i, slot]
-        delay[i, slot] = smooth[i]
+        delay[i, slot] = drive_input(smooth, alpha, i, cmd[i])
     servo_step(ps, u, phi, gamma, omega, zeta, dt)
     for i in range(4):
         if held[i]:
@@ -107,13 +105,12 @@ class EmulatedRig:
         self.ps = np.zeros((4, 3))
         self.ps[:, X_POS] = home
         # The drive smooths its frequency input (ClearPath input filtering / RAS) over
-        # ``drive_filter`` seconds -- without it the counter's frequency steps (theta: ~2.6
-        # deg at 7.5 kHz with the rig file's map) reach the payload as acceleration spikes.
+        # ``drive_filter`` seconds, as the simulator's drives do (plant.drive_transport) --
+        # without it the counter's frequency steps reach the payload as acceleration spikes.
         # The host loop adds one step of transport and the filter its time constant, so the
         # emulated transport is shortened to keep the rig's measured lag.
         tau = float((faults or {}).get("drive_filter", DRIVE_FILTER_S))
-        self.alpha = 1.0 - math.exp(-self.dt / tau) if tau > 0 else 1.0
-        self.D = max(pp.delay_steps - 1 - int(round(tau / self.dt)), 1)
+        self.alpha, self.D = drive_transport(pp, self.dt, tau, host_steps=1)
         self.smooth = home.copy()
         self.u = np.zeros(4)
         self.delay = np.repeat(home[:, None], self.D, axis=1).copy()

@@ -20,11 +20,12 @@ from .. import kernel as K
 from ..backend import Segment
 from ..calibration import calibration_matrix
 from ..controller import Controller
-from ..plan import StepPlan, hold_plan
+from ..plan import StepPlan, hold_plan, rig_arrays
 from ..store import STORE_DTYPE
 from . import hydro as H
 from .loop import HYDRO_IDS, HYDRO_STATES, hydro_init, run_steps, scratch_arrays
-from .plant import X_POS, noise_table, plant_params, sensor_load, trial_rng
+from .plant import (X_POS, command_levels, drive_transport, noise_table, plant_params,
+                    sensor_load, trial_rng)
 
 CHUNK_SECONDS = 20.0   # Ctrl-C is seen between chunks of compiled steps
 TABLE_STREAM = 0xFFFFFFFF  # the noise table's stream (segments use 0 and trial index + 1)
@@ -44,7 +45,10 @@ class SimBackend:
         if not noise:  # preflight: the deterministic response, without sensor noise
             self.pp.noise = 0.0
         self.ps = np.zeros((4, 3))
-        self.delay = np.zeros((4, max(self.pp.delay_steps, 1)))
+        self.alpha, steps = drive_transport(self.pp, rig.dt)   # the drives' input smoothing
+        self.delay = np.zeros((4, steps))
+        self.smooth = np.zeros(4)
+        self.cmap = rig_arrays(rig)[1]
         self.hs = np.zeros(max(HYDRO_STATES, 1))
         self.hp = H.make_params(U=0.0, rho=998.0, chord=0.1, span=0.1, pivot=0.0)
         self.hydro = HYDRO_IDS["none"]
@@ -67,10 +71,13 @@ class SimBackend:
         self.seat(home)
 
     def seat(self, positions: np.ndarray) -> None:
-        """At rest at ``positions`` (HOLD has waited for the rig to settle)."""
+        """At rest at ``positions`` (HOLD has waited for the rig to settle), as the drives
+        hold them: each at the nearest counter level (plant.command_levels)."""
+        positions = command_levels(self.cmap, np.asarray(positions, dtype=float))
         self.ps[:] = 0.0
         self.ps[:, X_POS] = positions
         self.delay[:] = positions[:, None]
+        self.smooth[:] = positions
         sensor_load(np.zeros(6), self.ps, self.pp.payload, self.lab_prev)  # at rest, no flow
         kin = np.zeros(9)
         kin[0], kin[1], kin[2] = positions[0], positions[1], positions[3]
@@ -132,7 +139,8 @@ class SimBackend:
                 k1 = min(k0 + chunk, n)
                 last = run_steps(k0, k1, plan.traj, plan.mode, plan.weight, plan.passive,
                                  plan.extra, plan.sos, c.zi, plan.limits, plan.cmap, plan.dt,
-                                 c.bias, c.calib, c.state, self.ps, self.delay, pp.phi, pp.gamma,
+                                 c.bias, c.calib, c.state, self.ps, self.delay,
+                                 self.smooth, self.alpha, pp.phi, pp.gamma,
                                  pp.omega, pp.zeta, pp.counts, pp.payload, pp.calib_inv, pp.bias,
                                  table, noise_state, pp.range_volts, pp.lsb, n_sub, self.hydro,
                                  self.hs,

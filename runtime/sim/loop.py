@@ -14,8 +14,8 @@ from numba import njit
 
 from .. import kernel as K
 from . import hydro as H
-from .plant import (X_ACC, X_POS, X_VEL, drive_command, encoder_reading, noise_rows, sensor_load, sensor_volts,
-                    servo_step)
+from .plant import (X_ACC, X_POS, X_VEL, drive_command, drive_input, encoder_reading, noise_rows,
+                    sensor_load, sensor_volts, servo_step)
 
 HYDRO_IDS = {"theodorsen": 0, "flat_plate": 1, "none": 2}
 HYDRO_STATES = max(H.MODELS[name].n_states for name in HYDRO_IDS)
@@ -64,7 +64,8 @@ def scratch_arrays(n_sub: int) -> tuple[np.ndarray, ...]:
 @njit(cache=True, _nrt=False)
 def run_steps(k0, k1, traj, mode, weight, passive, extra, sos, zi, limits, cmap, dt,
               bias_est, calib, cstate,
-              ps, delay_buf, phi, gamma, omega, zeta, counts, payload, calib_inv, bias_true,
+              ps, delay_buf, smooth, alpha, phi, gamma, omega, zeta, counts, payload, calib_inv,
+              bias_true,
               noise_table, noise_state, range_volts, lsb, n_sub, hydro_model, hs, hp, load_prev,
               rec_load, rec_cmd, rec_meas, rec_vel, rec_acc, rec_mode, rec_hz, rec_volts,
               record, record_volts, status_out,
@@ -73,7 +74,8 @@ def run_steps(k0, k1, traj, mode, weight, passive, extra, sos, zi, limits, cmap,
     fault stopped it, in which case ``status_out[0]`` holds the status).
     Each step's sensor noise is a random block of ``noise_table`` (see plant.noise_rows);
     ``load_prev`` is the previous step's load in the sensor frame (the samples of a step
-    interpolate from it); the last nine arguments are :func:`scratch_arrays`."""
+    interpolate from it); ``smooth``/``alpha`` the drives' input smoothing
+    (plant.drive_transport); the last nine arguments are :func:`scratch_arrays`."""
     D = delay_buf.shape[1]
     for k in range(k0, k1):
         # 1. servos follow the command issued D steps ago
@@ -97,9 +99,9 @@ def run_steps(k0, k1, traj, mode, weight, passive, extra, sos, zi, limits, cmap,
         status = K.controller_step(k, volts, bias_est, calib, meas[THETA], traj, mode, weight,
                                    passive, extra, sos, zi, limits, cmap, dt, range_volts,
                                    cstate, load, hz)
-        for i in range(4):  # what each drive gets: the counter's level (issue 13)
+        for i in range(4):  # what each drive gets: the counter's level (issue 13), smoothed
             hz[i], u[i] = drive_command(hz[i], cmap, i)
-            delay_buf[i, slot] = u[i]
+            delay_buf[i, slot] = drive_input(smooth, alpha, i, u[i])
         if record:
             j = k
             for c in range(6):

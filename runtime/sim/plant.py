@@ -138,8 +138,42 @@ def servo_step(ps, u, phi, gamma, omega, zeta, dt):
         ps[i, X_ACC] = (vn - v) / dt
 
 
+DRIVE_FILTER_S = 0.004   # the drives' input smoothing time constant (ClearPath), assumed
+
+
+def drive_transport(pp: PlantParams, dt: float, tau: float = DRIVE_FILTER_S,
+                    host_steps: int = 0) -> tuple[float, int]:
+    """(alpha, D) of the drives' input smoothing -- first order over ``tau``, per control
+    step -- and the transport delay D left in whole steps so that the rig's measured lag
+    is kept: the smoothing takes round(tau / dt) of ``pp.delay_steps``, a host loop in
+    front of the plant (the emulated rig's) ``host_steps`` more.  Without it each counter
+    level reaches the servo as a step, and the payload's inertia puts the staircase on
+    the sensor (issue 13)."""
+    alpha = 1.0 - math.exp(-dt / tau) if tau > 0 else 1.0
+    return alpha, max(pp.delay_steps - host_steps - int(round(tau / dt)), 1)
+
+
+@njit(cache=True, inline="always")
+def drive_input(smooth, alpha, i, target):
+    """Axis ``i``'s drive smooths its target position (``smooth`` holds its state)."""
+    smooth[i] += alpha * (target - smooth[i])
+    return smooth[i]
+
+
 _counter_hz = njit(cache=True, inline="always")(resolution.counter_hz)
 _TIMEBASE, _DUTY = resolution.COUNTER_TIMEBASE, resolution.DUTY_CYCLE
+
+
+def command_levels(cmap: np.ndarray, positions: np.ndarray) -> np.ndarray:
+    """Where each drive settles when told ``positions``: the position of the counter level
+    nearest each one's pulse frequency (clamped to the map's range, as the kernel does)."""
+    out = np.empty(len(positions))
+    for i, x in enumerate(positions):
+        p0, p1, f0, f1 = cmap[i]
+        f = min(max(f0 + (x - p0) * (f1 - f0) / (p1 - p0), f0), f1)
+        f = resolution.counter_hz(f, _TIMEBASE, _DUTY)
+        out[i] = p0 + (f - f0) * (p1 - p0) / (f1 - f0)
+    return out
 
 
 @njit(cache=True, inline="always")

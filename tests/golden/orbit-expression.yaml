@@ -18,6 +18,7 @@ axes:
   Y: {active: {trajectory: orbit, radius: R, frequency: f_orb, ramp_cycles: n_ramp}}
   Z: locked
   theta:
+    command_range: continuous   # two turns: beyond the default (pitch) range
     active:
       trajectory: expression
       expression: psi + theta0 * sin(psi)
