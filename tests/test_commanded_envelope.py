@@ -139,3 +139,40 @@ def test_a_blends_peak_command_matches_the_analytic_bound(tmp_path, shape):
     else:                    # where w'' peaks, s = (3 -+ sqrt 3) / 6
         s = t / BLEND
         assert min(abs(s - (3 - math.sqrt(3)) / 6), abs(s - (3 + math.sqrt(3)) / 6)) < 0.01
+
+
+# --- the static switch steps, flown: preflight measures what switch_steps predicts ------
+def test_preflight_measures_the_switch_steps_the_static_rule_predicts(tmp_path, monkeypatch):
+    """theta = 10 deg cos(2 pi t) locked at 0.25 s (moving at 2 pi 10 deg/s) and sent back
+    at 1.5 s (to -10 deg, from the 0.063 deg it was held at): with the static rule taken
+    out, preflight finds the same velocity step (62.8 deg/s in one step) and position step
+    (10.06 deg in one step), at the same samples, and names the switches."""
+    from cpsrecipe import envelope
+
+    monkeypatch.setattr(envelope, "RULES",
+                        tuple(r for r in envelope.RULES if r is not envelope.switch_steps))
+    rigs = tmp_path / "rigs"
+    rigs.mkdir()
+    shutil.copy(ROOT / "recipes" / "rigs" / "isu-4axis.yaml", rigs / "isu-4axis.yaml")
+    path = tmp_path / "lock.yaml"
+    path.write_text(yaml.safe_dump({
+        "recipe": "lock", "rig": "rigs/isu-4axis.yaml",
+        "model": {"profile": "plate", "chord": "10 cm", "span": "30 cm"}, "flow": {"U": 0},
+        "trial": {"duration": "4 s"}, "simulation": {"hydro": "none"},
+        "axes": {"X": "locked", "Y": "locked", "Z": "locked", "theta": {
+            "start": "active", "locked": {},
+            "active": {"trajectory": "sine", "amplitude": "10 deg", "frequency": "1 Hz",
+                       "phase": "90 deg"},
+            "switches": [{"to": "locked", "time": "0.25 s"}, {"to": "active", "time": "1.5 s"}]}}}))
+    _, trials = compile_file(path, [])
+    report = preflight(trials, recipe_path=path)
+    lines = [l.split("preflight: trial 0000: ")[-1] for l in report.violations]
+    speed = next(l for l in lines if l.startswith("theta speed"))
+    accel = next(l for l in lines if l.startswith("theta acceleration"))
+    (theta,) = [p for p in report.peaks if p.axis == "theta"]
+    # 10.06 deg in one 1 ms step, within the counter's 0.1 deg levels
+    assert math.degrees(theta.speed) == pytest.approx(10.06e3, rel=0.02)
+    assert speed.endswith("at t=1.500 s (locked -> active switch)"), speed
+    # 2 pi 10 deg/s sin(2 pi 0.249 s) = 62.82 deg/s stopped within one step
+    assert math.degrees(theta.acceleration) == pytest.approx(62.82e3, rel=1e-3)
+    assert accel.endswith("at t=0.250 s (active -> locked switch)"), accel
