@@ -358,3 +358,37 @@ def test_inertia_correction_removes_the_payload_thrust_from_the_sims_water_run(t
     import csv
     c_t = float(next(csv.DictReader((tmp_path / "c.csv").open()))["C_T"])
     assert c_t == pytest.approx(float(np.mean(ref.stat("C_T").mean)), abs=0.02)
+
+
+# ------------------------------------------------------------------- preflight's six channels
+def test_preflight_fails_on_a_bending_moment_beyond_the_rating_naming_channel_trial_time():
+    """eh-baseline: Fy ~ 13 N at mid-span, 0.19 m below the sensor -> Mx ~ 2.5 N m on the
+    Mini40's +-2 N m channel (issue 13): the real rig would saturate, so preflight fails."""
+    import subprocess
+
+    out = subprocess.run([CPS, "check", "--preflight", "recipes/eh-baseline.yaml"], cwd=ROOT,
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 2, out.stderr
+    line = next(l for l in out.stderr.splitlines() if "F/T channel Mx" in l)
+    assert line.startswith("recipes/eh-baseline.yaml: preflight: trial 0000: F/T channel Mx ")
+    assert "+-2 N m" in line and " at t=" in line
+    t = float(line.split(" at t=")[1].split(" s")[0])
+    assert 4.0 < t < 4.0 + 30 / 0.576          # during the motion, after the 4 s settle
+    assert "Traceback" not in out.stderr
+
+
+def test_preflight_reports_each_channels_peak_use_of_a_clean_recipe():
+    import subprocess
+
+    out = subprocess.run([CPS, "check", "--preflight", "recipes/active-pitch-validation.yaml",
+                          *ONE_TRIAL, "--set", "sweep.repeats=1"], cwd=ROOT,
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    line = next(l for l in out.stdout.splitlines() if "F/T channels peak at" in l)
+    use = {part.split()[0]: float(part.split()[1])
+           for part in line.split("peak at ")[1].split(" of their")[0].split(", ")}
+    assert list(use) == ["Fx", "Fy", "Fz", "Mx", "My", "Mz"]
+    # the payload's weight, 0.8 kg on the 120 N Fz channel: 6.5 %; its 7 mm offset: 2.7 % of My
+    assert use["Fz"] == pytest.approx(100 * 0.8 * G / 120, abs=1)
+    assert use["My"] >= 100 * 0.8 * G * 0.007 / 2 - 1
+    assert all(0 <= u < 100 for u in use.values())
