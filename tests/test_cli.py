@@ -163,13 +163,14 @@ def test_failing_compile_writes_nothing(work):
     existing = work / "old.trials.yaml"
     existing.write_text("precious\n")
     stamp = existing.stat().st_mtime_ns
-    proc = cps("compile", "bad.yaml", "-o", existing.name, cwd=work)
+    proc = cps("compile", "bad.yaml", "-o", existing.name, "--force", cwd=work)
     assert proc.returncode == 2
     assert existing.read_text() == "precious\n" and existing.stat().st_mtime_ns == stamp
     assert sorted(p.name for p in work.iterdir()) == sorted(before + [existing.name])
 
     # an envelope violation is no different
-    proc = cps("compile", "ok.yaml", "--set", "flow.U=0.3", "-o", existing.name, cwd=work)
+    proc = cps("compile", "ok.yaml", "--set", "flow.U=0.3", "-o", existing.name, "--force",
+               cwd=work)
     assert proc.returncode == 2
     assert existing.read_text() == "precious\n"
 
