@@ -224,3 +224,24 @@ def test_verify_a_trial_list_nested_100k_deep(results):
     proc = cps("verify", results.name, cwd=results.parent)
     assert proc.returncode == 2
     assert "root attr 'trial_list' is not valid JSON" in proc.stderr
+
+
+@pytest.mark.parametrize("umask, expected", [(0o022, 0o644), (0o077, 0o600)])
+def test_results_files_respect_the_umask(tmp_path, umask, expected):
+    """The results file (runtime/store.py creates its temporaries 0666 less the umask) while
+    a run is going (the index and its part files) and once consolidated."""
+    from cpsrecipe.runtime.store import RunWriter, parts_dir
+
+    path = tmp_path / "run.h5"
+    old = os.umask(umask)
+    try:
+        w = RunWriter.create(path, sw.make_root_attrs())
+        w.write_trial(sw.make_record("0000", 50))
+        w.close()  # an unfinished run: the index file and its parts
+        during = [mode(path)] + [mode(p) for p in parts_dir(path).glob("*.h5")]
+        with RunWriter.resume(path) as w:
+            w.write_trial(sw.make_record("0001", 50))
+    finally:
+        os.umask(old)
+    assert during == [expected] * len(during) and len(during) == 2
+    assert mode(path) == expected
