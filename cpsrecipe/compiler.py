@@ -17,11 +17,14 @@ from typing import Any, Optional
 import numpy as np
 
 from . import command_ranges, envelope, units
+from . import budget
 from .errors import InputError, InputErrors, close_matches
-from .expressions import CONSTANTS, FUNCTIONS, ExpressionError, evaluate, names_in
+from .expressions import (CONSTANTS, FUNCTIONS, RESERVED_WORDS, ExpressionError, evaluate,
+                          names_in)
 from .recipe import MAX_CUTOFF_FRACTION, AxisModes, Range, Recipe
 from .rig import AXES, Rig, payload_mass
-from .sweep import SweepError, SweepValue, count_trials, expand, list_values, range_values
+from .sweep import (SweepError, SweepValue, count_trials, expand, list_values, range_values,
+                    values_length)
 from .trajectories import evaluate as evaluate_trajectory, natural_length
 from .trials import (FORMAT, FORMAT_VERSION, AxisPlan, ExtraTermPlan, PassivePlan, PivPlan,
                      SwitchPlan, Timeline, TrajectoryPlan, Trial, TrialList)
@@ -29,7 +32,15 @@ from .units import Dim, UnitError
 
 DEFAULT_LOAD = {"X": "Fx", "Y": "Fy", "Z": "Fz", "theta": "Mz"}
 MEDIUM = {"water": {"rho": 998.0, "nu": 1.0e-6}, "air": {"rho": 1.2, "nu": 1.5e-5}}
-RESERVED = {"t", "pi", "e"}
+RESERVED = {"t", "pi", "e"} | RESERVED_WORDS
+
+
+def reserved_reason(name: str) -> str:
+    """Why ``name`` cannot be a parameter, sweep variable, derived or ``where`` name."""
+    if name in RESERVED_WORDS:
+        return (f"{name!r} is a reserved word of expressions (true, false, none, and, or, not, "
+                "in, is, if, else, self): choose another name")
+    return f"{name!r} is reserved (t is the time, pi and e the constants): choose another name"
 
 
 class _Failed(Exception):
@@ -108,7 +119,7 @@ class _Compiler:
                        "model/flow field or derived name)")
             raise _Failed
         if name in RESERVED:
-            self.error(path, f"{name!r} is reserved")
+            self.error(path, reserved_reason(name))
             raise _Failed
         self.ns[name] = col
 
@@ -125,12 +136,17 @@ class _Compiler:
             col = self.guarded(self.resolve, value, None, f"params.{name}")
             if col is not None:
                 self.guarded(self.define, name, col, f"params.{name}")
-        planes = self.piv_planes()
-        total = count_trials(r.sweep) * max(len(planes), 1)
+        # count first: nothing is expanded (a range of 10^7 PIV planes) before the limit
+        n_planes = self.piv_plane_count()
+        total = count_trials(r.sweep) * max(n_planes, 1)
         if total > self.rig.limits.max_trials:
-            self.error("sweep", f"the sweep gives {total:,} trials; the rig allows at most "
-                       f"{self.rig.limits.max_trials:,} per recipe (limits.max_trials)")
+            where, what = ("piv.scan.positions", f" ({n_planes:,} PIV planes)") \
+                if n_planes > 1 and total // n_planes <= self.rig.limits.max_trials \
+                else ("sweep", "")
+            self.error(where, f"the sweep gives {total:,} trials{what}; the rig allows at "
+                       f"most {self.rig.limits.max_trials:,} per recipe (limits.max_trials)")
             return None
+        planes = self.piv_planes()
         try:
             exp = expand(r.sweep)
         except SweepError as exc:
@@ -204,6 +220,15 @@ class _Compiler:
             self.guarded(self.positive, self.ns["rho"], "flow.rho", "density")
         return list(range(self.n))
 
+    def piv_plane_count(self) -> int:
+        """The number of PIV planes, without making them (0 without PIV)."""
+        if self.recipe.piv is None:
+            return 0
+        try:
+            return values_length(self.recipe.piv.scan.positions, "positions")
+        except SweepError:
+            return 1  # piv_planes names the problem
+
     def piv_planes(self) -> list[SweepValue]:
         piv = self.recipe.piv
         if piv is None:
@@ -236,6 +261,10 @@ class _Compiler:
             # ``where`` names are evaluated in order, then the expression: each may use
             # the namespace, t, functions, constants and the where names before it
             known = set(self.ns) | {"t"}
+            for name in spec.where:
+                if name in RESERVED:
+                    self.error(f"{path}.where.{name}", reserved_reason(name))
+                    raise _Failed
             for key, src in [*((f"where.{k}", v) for k, v in spec.where.items()),
                              ("expression", spec.expression)]:
                 try:
@@ -362,6 +391,8 @@ class _Compiler:
                 axis_cols.pop(axis)
         timing = self.guarded(self.timeline_columns, clock)
         piv_cols = self.guarded(self.piv_columns, clock) if r.piv is not None else None
+        if timing is not None and len(axis_cols) == len(AXES):
+            self.guarded(self.bounded_cost, axis_cols, timing)
         if self.errors or timing is None or len(axis_cols) < len(AXES):
             return []
         trials = self.trials(axis_cols, timing, piv_cols)
@@ -385,6 +416,39 @@ class _Compiler:
         for trial, u in zip(trials, use):  # the records are still the compiler's own
             trial.usage.update(u)
         return trials
+
+    def bounded_cost(self, axis_cols, timing) -> None:
+        """Refuse, before anything is sampled, what the memory budget (budget.py) cannot
+        hold: a frequency or switch clock at or above the Nyquist frequency of the control
+        rate, and a trial whose step plan and samples exceed a trial's share."""
+        rate = self.rig.control_rate
+        nyquist = rate / 2
+        for axis in AXES:
+            cols = axis_cols[axis]
+            clocks = [(f"axes.{axis}.active.frequency", cols["active"]["frequency"])] \
+                if "frequency" in cols.get("active", {}) else []
+            clocks += [(f"axes.{axis}.switches[{i}].clock", sw["clock"])
+                       for i, sw in enumerate(cols.get("switches", [])) if "clock" in sw]
+            for path, f in clocks:
+                bad = f >= nyquist
+                if bad.any():
+                    i = int(np.argmax(bad))
+                    self.error(path, f"{self.trial_ref(i)}: {f[i]:.6g} Hz is at or above "
+                               f"{nyquist:g} Hz, the Nyquist frequency of the {rate:g} Hz "
+                               "control rate (a cycle needs more than two control steps)")
+                    raise _Failed
+        sensor = self.rig.ft_sensor.rate
+        steps = np.floor(timing["total"] * rate + 1e-9) + 1
+        if steps.max() > budget.max_steps(rate, sensor):
+            i = int(np.argmax(steps))
+            per = budget.bytes_per_step(rate, sensor)
+            self.error("trial.duration", f"{self.trial_ref(i)}: a {timing['total'][i]:.6g} s "
+                       f"trial is {int(steps[i]):,} control steps, about "
+                       f"{steps[i] * per / 1e6:,.0f} MB of step plan and samples ({per} bytes "
+                       f"a step); one trial may hold {budget.TRIAL_BUDGET / 1e6:.0f} MB (the "
+                       f"memory budget): the longest trial that fits is "
+                       f"{budget.max_seconds(rate, sensor):g} s, settles included")
+            raise _Failed
 
     def default_clock(self, axis_cols) -> Optional[np.ndarray]:
         r = self.recipe

@@ -200,19 +200,16 @@ def _shaped_peaks(kind: str, params: dict, grid: _Grid, axis: str) -> Peaks:
     # first: the samples next to the edges (those of 0 and the duration include the
     # settles' samples, at rest at either end), and those of the best lobes
     rows, ks = _edge_samples(ex.edges, grid)
-    for quantity in ("x", "v", "a"):
-        found = _best_lobes([lb for lb in ex.lobes if lb.quantity == quantity], grid, m)
+    for lobes in ex.lobes:  # each set ranked alone: a quantity's lobes, or a ramp's seeds
+        found = _best_lobes([lobes], grid, m)
         rows.append(found[0])
         ks.append(found[1])
     first = _evaluate_peaks(kind, params, grid, np.concatenate(rows), np.concatenate(ks), axis, m)
     # then: wherever a ramp's bound reaches the peaks found
     seen = {"x_max": first[0], "x_min": first[1], "v": first[2], "a": first[3]}
-    windows = [_window(grid, *env.reach(seen)) for env in ex.envelopes]
+    windows = [_window_bounds(grid, *env.reach(seen)) for env in ex.envelopes]
     if windows:
-        more = _evaluate_peaks(kind, params, grid, np.concatenate([w[0] for w in windows]),
-                               np.concatenate([w[1] for w in windows]), axis, m)
-        first = (np.maximum(first[0], more[0]), np.minimum(first[1], more[1]),
-                 np.maximum(first[2], more[2]), np.maximum(first[3], more[3]))
+        first = _window_peaks(kind, params, grid, windows, axis, first)
     ends = np.concatenate([np.zeros(m), grid.duration])
     _, v, _ = trajectories.evaluate(kind, {k: np.concatenate([c, c]) for k, c in params.items()},
                                     ends, axis=axis)
@@ -286,17 +283,38 @@ def _tie_limit(e: np.ndarray, tol: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(best), best + tol, -1.0)
 
 
-def _window(grid: _Grid, start: np.ndarray, end: np.ndarray):
-    """(rows, k) of every sample at motion times in [start, end] per trial (and one more
-    each side)."""
+def _window_bounds(grid: _Grid, start: np.ndarray, end: np.ndarray):
+    """(first sample, number of samples) per trial of the samples at motion times in
+    [start, end] (and one more each side)."""
     every = np.arange(grid.n.size)
     ok = np.isfinite(start) & np.isfinite(end) & (start <= end)
     lo = grid.clip(every, np.ceil(grid.index(every, np.where(ok, start, 0.0))) - 1)
     hi = grid.clip(every, np.floor(grid.index(every, np.where(ok, end, 0.0))) + 1)
-    count = np.where(ok, hi - lo + 1, 0)
-    rows = np.repeat(every, count)
-    offset = np.repeat(np.cumsum(count) - count, count)
-    return rows, np.arange(rows.size) - offset + np.repeat(lo, count)
+    return lo, np.where(ok, hi - lo + 1, 0).astype(np.int64)
+
+
+def _window_peaks(kind, params, grid: _Grid, windows, axis, peaks):
+    """``peaks`` (x max, x min, |v| max, |a| max per trial) raised by every sample of the
+    windows ``[(first, count) per trial]``, about SLICE samples at a time: a sweep's
+    windows can hold more samples than fit in memory at once."""
+    m = grid.n.size
+    lo = np.concatenate([w[0] for w in windows])
+    count = np.concatenate([w[1] for w in windows])
+    trial = np.tile(np.arange(m), len(windows))
+    keep = np.flatnonzero(count > 0)
+    lo, count, trial = lo[keep], count[keep], trial[keep]
+    if not count.size:
+        return peaks
+    cuts = np.searchsorted(np.cumsum(count), np.arange(SLICE, int(count.sum()), SLICE))
+    x_max, x_min, v_peak, a_peak = peaks
+    for group in np.split(np.arange(count.size), np.unique(cuts)):
+        c = count[group]
+        rows = np.repeat(trial[group], c)
+        k = np.arange(rows.size) - np.repeat(np.cumsum(c) - c, c) + np.repeat(lo[group], c)
+        more = _evaluate_peaks(kind, params, grid, rows, k, axis, m)
+        x_max, x_min = np.maximum(x_max, more[0]), np.minimum(x_min, more[1])
+        v_peak, a_peak = np.maximum(v_peak, more[2]), np.maximum(a_peak, more[3])
+    return x_max, x_min, v_peak, a_peak
 
 
 def _evaluate_peaks(kind, params, grid: _Grid, rows, k, axis, m):

@@ -6,6 +6,13 @@ serves every trial of a sweep at once (and a trajectory over all its time
 samples).  The sandbox refuses attribute access to internals; on top of it we
 refuse unknown names (listing close matches), exponentiation that would
 overflow, and string/sequence repetition that would exhaust memory.
+
+Arithmetic reads as in Python: ``**`` binds right to left and tighter than a
+unary minus (``2**3**2`` is 512, ``-2**2`` is -4; jinja's own parser reads them
+as 64 and 4), and every number is a float (an integer literal would otherwise be
+exact, and a product of big ones would not fit a float).  ``true``, ``false``,
+``none`` (any capitalisation jinja knows), jinja's keywords and ``self`` are not
+names a recipe can use.
 """
 
 from __future__ import annotations
@@ -16,7 +23,9 @@ from typing import Any, Mapping
 
 import numpy as np
 from jinja2 import StrictUndefined, TemplateSyntaxError, meta, nodes
+from jinja2.environment import TemplateExpression
 from jinja2.exceptions import SecurityError, UndefinedError
+from jinja2.parser import Parser
 from jinja2.sandbox import SandboxedEnvironment
 
 from .errors import close_matches
@@ -26,8 +35,40 @@ MAX_LENGTH = 2000  # characters in one expression
 MAX_NESTING = 50   # bracket depth in one expression
 
 
+# Words jinja reads as something other than a recipe's name: its literals, its keywords
+# and ``self`` (the template itself).  A parameter, sweep variable, derived or ``where``
+# name may not be one of them.
+RESERVED_WORDS = frozenset({"true", "false", "none", "True", "False", "None", "and", "or",
+                            "not", "in", "is", "if", "else", "self"})
+_LITERALS = {True: "true", False: "false", None: "none"}
+
+
 class ExpressionError(ValueError):
     """A bad expression; the message is user-facing."""
+
+
+class _Parser(Parser):
+    """jinja's parser with Python's power operator: ``a ** b`` takes a unary
+    expression on its right (so it is right-associative, ``2**-1`` works) and binds
+    tighter than a unary minus on its left (``-2**2`` is -(2**2))."""
+
+    def parse_pow(self) -> nodes.Expr:
+        return self.parse_unary()
+
+    def parse_unary(self, with_filter: bool = True) -> nodes.Expr:
+        token = self.stream.current
+        if token.type in ("sub", "add"):
+            next(self.stream)
+            sign = nodes.Neg if token.type == "sub" else nodes.Pos
+            return sign(self.parse_unary(False), lineno=token.lineno)
+        node = self.parse_postfix(self.parse_primary())
+        if with_filter:
+            node = self.parse_filter_expr(node)
+        if self.stream.current.type == "pow":
+            lineno = self.stream.current.lineno
+            next(self.stream)
+            node = nodes.Pow(node, self.parse_unary(False), lineno=lineno)
+        return node
 
 
 def _minimum(*args):
@@ -76,9 +117,12 @@ class _Sandbox(SandboxedEnvironment):
                                       "is not allowed; expressions compute numbers")
         if operator == "**":
             return _safe_power(left, right)
-        if operator == "*":
-            return left * right
-        return left + right
+        out = left * right if operator == "*" else left + right
+        if not np.all(np.isfinite(out)) and np.all(np.isfinite(left)) \
+                and np.all(np.isfinite(right)):
+            what = "multiplication" if operator == "*" else "addition"
+            raise ExpressionError(f"{what} overflows (result beyond 1e308)")
+        return out
 
     def is_safe_attribute(self, obj, attr, value):
         return False  # recipes never need attribute access on values
@@ -130,7 +174,7 @@ def _compile_checked(source: str):
     if deepest > MAX_NESTING:
         raise ExpressionError(f"expression nests brackets {deepest} deep (limit {MAX_NESTING})")
     try:
-        tree = env.parse("{{ (" + source + ") }}")
+        tree = _Parser(env, "{{ (" + source + ") }}").parse()
     except TemplateSyntaxError as exc:
         raise ExpressionError(f"cannot read expression {source!r}: {exc.message}") from None
     for node in tree.find_all((nodes.Getattr, nodes.Getitem, nodes.Filter, nodes.Test,
@@ -143,12 +187,25 @@ def _compile_checked(source: str):
     for node in tree.find_all(nodes.Const):
         if isinstance(node.value, str):
             raise ExpressionError(f"string literals are not allowed in expression {source!r}")
+        if isinstance(node.value, bool) or node.value is None:
+            raise ExpressionError(f"{_LITERALS[node.value]!r} in {source!r} is a reserved word, "
+                                  "not a number or a name (true, false and none are reserved)")
+        if isinstance(node.value, int):  # every number a float: see the module docstring
+            try:
+                node.value = float(node.value)
+            except OverflowError:
+                raise ExpressionError(f"a number in {source!r} is beyond 1e308 (write it as a "
+                                      "power of ten, e.g. 10**30)") from None
+    for node in tree.find_all(nodes.Name):
+        if node.name in RESERVED_WORDS:
+            raise ExpressionError(f"{node.name!r} in {source!r} is a reserved word, not a name "
+                                  "a recipe can define")
     names = frozenset(meta.find_undeclared_variables(tree))
-    try:
-        fn = env.compile_expression(source, undefined_to_none=False)
-    except TemplateSyntaxError as exc:
-        raise ExpressionError(f"cannot read expression {source!r}: {exc.message}") from None
-    return fn, names
+    (output,) = tree.body
+    (expr,) = output.nodes
+    body = nodes.Template([nodes.Assign(nodes.Name("result", "store"), expr, lineno=1)],
+                          lineno=1)
+    return TemplateExpression(env.from_string(body), False), names
 
 
 def names_in(source: str) -> frozenset[str]:
@@ -188,10 +245,16 @@ def evaluate(source: str, namespace: Mapping[str, Any]):
 
 
 def _as_number(value, source: str):
-    if isinstance(value, bool) or value is None:
-        raise ExpressionError(f"{source!r} does not give a number (got {value!r})")
+    if isinstance(value, (bool, np.bool_)) or (isinstance(value, np.ndarray)
+                                               and value.dtype.kind == "b"):
+        raise ExpressionError(f"{source!r} gives true or false (a comparison), not a number")
+    if value is None:
+        raise ExpressionError(f"{source!r} does not give a number")
     if isinstance(value, (int, float, np.floating, np.integer)):
-        value = float(value)
+        try:
+            value = float(value)
+        except OverflowError:
+            raise ExpressionError(f"{source!r} gives a number beyond 1e308") from None
         if abs(value) > MAX_MAGNITUDE and math.isfinite(value):
             raise ExpressionError(f"{source!r} gives {value:.3g}, beyond {MAX_MAGNITUDE:.0e}")
         return value

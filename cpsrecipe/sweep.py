@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .recipe import Range, Sweep
-from .units import NUMBER, UnitError, parse_quantity
+from .units import NUMBER, UnitError, parse_many, parse_quantity
 
 _SPLIT = re.compile(rf"^\s*({NUMBER})\s*(.*?)\s*$")
 MAX_RANGE_LENGTH = 10_000_000
@@ -50,30 +50,32 @@ def _decimal_parts(value, key: str) -> tuple[decimal.Decimal, str]:
     return decimal.Decimal(m.group(1)), m.group(2)
 
 
-def range_values(r: Range, key: str) -> list[SweepValue]:
-    """The inclusive decimal range as SI values with their display text."""
+def _range_parts(r: Range, key: str):
+    """(from, step, count, unit) of an inclusive decimal range, checked."""
     (a, ua), (b, ub), (s, us) = (_decimal_parts(v, key) for v in (r.from_, r.to, r.step))
     units = {u for u in (ua, ub, us) if u}
     if len(units) > 1:
         raise SweepError(f"from, to and step must use one unit (got {sorted(units)})", key)
-    unit = units.pop() if units else ""
     if s <= 0:
         raise SweepError(f"step must be positive (got {r.step!r})", key)
     if b < a:
         raise SweepError(f"'to' ({r.to!r}) is below 'from' ({r.from_!r})", key)
-    count = int((b - a) / s) + 1
-    if count > MAX_RANGE_LENGTH:
-        raise SweepError(f"range has {count:,} values (limit {MAX_RANGE_LENGTH:,})", key)
-    out = []
-    for i in range(count):
-        d = a + i * s
-        text = f"{d.normalize():f}" + (f" {unit}" if unit else "")
-        try:
-            si = parse_quantity(text)[0]
-        except UnitError as exc:
-            raise SweepError(str(exc), key) from None
-        out.append(SweepValue(si, text))
-    return out
+    return a, s, int((b - a) / s) + 1, (units.pop() if units else "")
+
+
+def range_values(r: Range, key: str, limit: int = MAX_RANGE_LENGTH) -> list[SweepValue]:
+    """The inclusive decimal range as SI values with their display text.  A range of
+    more than ``limit`` values is refused before any is made."""
+    a, s, count, unit = _range_parts(r, key)
+    if count > limit:
+        raise SweepError(f"range has {count:,} values (limit {limit:,})", key)
+    numbers = [f"{(a + i * s).normalize():f}" for i in range(count)]
+    try:
+        si = parse_many(numbers, unit)
+    except UnitError as exc:
+        raise SweepError(str(exc), key) from None
+    suffix = f" {unit}" if unit else ""
+    return [SweepValue(v, n + suffix) for v, n in zip(si, numbers)]
 
 
 def range_length(r: Range, key: str) -> int:
@@ -81,6 +83,11 @@ def range_length(r: Range, key: str) -> int:
     if s <= 0 or b < a:
         return 1
     return int((b - a) / s) + 1
+
+
+def values_length(values, key: str) -> int:
+    """How many values a range or list gives, without making them."""
+    return range_length(values, key) if isinstance(values, Range) else max(len(values), 1)
 
 
 def list_values(values: list, key: str) -> list[SweepValue]:
@@ -102,7 +109,7 @@ def count_trials(sweep: Sweep) -> int:
     """Number of trials the sweep gives, without expanding it."""
     n = 1
     for name, vals in sweep.grid.items():
-        n *= range_length(vals, f"grid.{name}") if isinstance(vals, Range) else max(len(vals), 1)
+        n *= values_length(vals, f"grid.{name}")
     if sweep.zip:
         n *= max(len(v) for v in sweep.zip.values())
     return n * sweep.repeats

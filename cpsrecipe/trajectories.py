@@ -164,11 +164,15 @@ def hold(p: dict, t: np.ndarray) -> Samples:
 
 
 EXPRESSION_STEP = 1e-4
+EXPRESSION_SLICE = 1 << 16   # samples evaluated at once: each ``where`` name is an array
+                             # of this many floats, however long the trial
 
 
 def expression(p: dict, t: np.ndarray, source: str, where: dict[str, str],
                namespace: dict) -> Samples:
-    """Evaluate ``source`` at t and t +- h; derivatives by central differences."""
+    """Evaluate ``source`` at t and t +- h; derivatives by central differences.  Long
+    sample arrays are evaluated in slices (elementwise, so the same values), so that
+    the ``where`` names' arrays stay small."""
 
     def at(times):
         scope = dict(namespace)
@@ -180,8 +184,14 @@ def expression(p: dict, t: np.ndarray, source: str, where: dict[str, str],
 
     t = np.asarray(t, dtype=float)
     h = EXPRESSION_STEP
-    x0, xp, xm = at(t), at(t + h), at(t - h)
-    return x0, (xp - xm) / (2 * h), (xp - 2 * x0 + xm) / (h * h)
+    if t.ndim != 1 or t.size <= EXPRESSION_SLICE:
+        x0, xp, xm = at(t), at(t + h), at(t - h)
+        return x0, (xp - xm) / (2 * h), (xp - 2 * x0 + xm) / (h * h)
+    x, v, a = np.empty_like(t), np.empty_like(t), np.empty_like(t)
+    for i in range(0, t.size, EXPRESSION_SLICE):
+        part = slice(i, i + EXPRESSION_SLICE)
+        x[part], v[part], a[part] = expression(p, t[part], source, where, namespace)
+    return x, v, a
 
 
 def evaluate(kind: str, params: dict, t, *, axis: str = "X", expression_source: Optional[str] = None,
@@ -343,6 +353,15 @@ def _sine_extremes(p: dict, D, use_cos: bool, amplitude) -> Extremes:
     x = _phase_lobes("x", theta0 - phase, 0.0, w * (D - T), f, T, D, _tolerance(A, off))
     v = _phase_lobes("v", theta0 + math.pi / 2 - phase, *steady, f, T, D, tie)
     a = _phase_lobes("a", theta0 - phase, *steady, f, T, D, tie)
+    # seeds: the lobes of v and a at the steady ends of the ramps, where the ramps' bounds
+    # are largest.  Their samples are found peaks (no more: v and a do not keep one
+    # amplitude on a ramp) that shrink the envelopes' windows to under a cycle, even
+    # when the ramps meet with no steady part between them (a sine's ramp_cycles >= half
+    # its cycles), where the found peaks would otherwise be only the edges' samples.
+    seeds = [_phase_lobes(q, first, np.maximum(lo, 0.0), hi, f, T, D, tie)
+             for q, first in (("v", theta0 + math.pi / 2 - phase), ("a", theta0 - phase))
+             for lo, hi in ((steady[0] - math.pi, steady[0]),
+                            (steady[1], np.minimum(steady[1] + math.pi, w * (D - T))))]
     ramped = T > 0
     with np.errstate(divide="ignore", invalid="ignore"):
         spin = np.where(ramped, w / T, 0.0)
@@ -362,7 +381,7 @@ def _sine_extremes(p: dict, D, use_cos: bool, amplitude) -> Extremes:
 
     envelopes = [Envelope("v", lambda pk, k=k: v_reach(pk)[k]) for k in (0, 1)] + \
                 [Envelope("a", lambda pk, k=k: a_reach(pk)[k]) for k in (0, 1)]
-    return Extremes([np.zeros_like(D), T, D - T, D], [x, v, a], envelopes)
+    return Extremes([np.zeros_like(D), T, D - T, D], [x, v, a, *seeds], envelopes)
 
 
 def _ramped_sine_extremes(p: dict, D) -> Extremes:

@@ -139,6 +139,22 @@ def parse_quantity(text: str) -> tuple[float, str]:
     return float(base.magnitude), ("" if dims == "dimensionless" else dims)
 
 
+def parse_many(numbers: list[str], unit_text: str) -> list[float]:
+    """``[parse_quantity(f"{n} {unit_text}")[0] for n in numbers]`` with the unit read
+    once: pint converts the whole array with the same arithmetic per element (the
+    same floats, bit for bit), so a 100,000-value sweep range costs one parse."""
+    if not numbers:
+        return []
+    if not unit_text:
+        return [parse_quantity(n)[0] for n in numbers]
+    parse_quantity(f"{numbers[0]} {unit_text}")  # the unit's errors, as for one value
+    import numpy as np
+
+    ureg = registry()
+    values = np.array([float(n) for n in numbers])
+    return ureg.Quantity(values, ureg.parse_units(unit_text)).to_base_units().magnitude.tolist()
+
+
 def _angle_power(unit) -> int:
     """The power of angle in a pint unit: 1 for ``deg``, -1 for ``N m/rad``, 2 for
     ``deg deg``.  pint takes angles as dimensionless, so without this an angle field

@@ -170,8 +170,53 @@ def test_long_expressions_refused():
 
 
 def test_power_is_fine_below_the_bound():
-    # jinja's ** is left-associative: (9**9)**9, a finite 1.97e77
-    assert evaluate("9**9**9", {}) == pytest.approx(387420489.0 ** 9)
+    # brackets make the left-associative reading explicit: (9**9)**9, a finite 1.97e77
+    assert evaluate("(9**9)**9", {}) == pytest.approx(387420489.0 ** 9)
+    with pytest.raises(ExpressionError, match="overflows"):  # 9**(9**9), as in Python
+        evaluate("9**9**9", {})
+
+
+# Python's own arithmetic is the reference: the recipe docs call these Python-like
+@pytest.mark.parametrize("source", [
+    "2**3**2", "-2**2", "2**-1", "-2**-2", "2**-3**2", "(-2)**2", "(2**3)**2", "- -2**2",
+    "+2**2", "-3**2*2", "2*-3**2", "1 - 2**2", "-(2)**2", "2**2**-1", "4**0.5**2",
+    "-2**2 + 3**2**0.5", "10 // 3 ** 1", "-7 // 2", "-7 % 3",
+])
+def test_arithmetic_reads_as_python(source):
+    assert evaluate(source, {}) == float(eval(source, {"__builtins__": {}}))  # constants only
+
+
+def test_power_with_arrays_keeps_python_precedence():
+    x = np.array([1.0, 2.0, 3.0])
+    np.testing.assert_array_equal(evaluate("-x**2", {"x": x}), -(x ** 2))
+    np.testing.assert_array_equal(evaluate("2**x**2", {"x": x}), 2.0 ** (x ** 2))
+
+
+@pytest.mark.parametrize("source", ["true*4", "false + 1", "none + 1", "True", "None * 2",
+                                    "self + 1", "self"])
+def test_literals_and_self_are_not_names(source):
+    with pytest.raises(ExpressionError, match="reserved word") as info:
+        evaluate(source, {"true": 5.0, "none": 1.0, "self": 2.0})
+    assert "NoneType" not in str(info.value) and "TemplateReference" not in str(info.value)
+
+
+def test_big_integer_products_are_floats():
+    # eleven 30-digit integers: exact Python ints would not fit a float (OverflowError)
+    product = "*".join(["1" + "0" * 29] * 11)
+    with pytest.raises(ExpressionError, match="multiplication overflows"):
+        evaluate(product, {})
+    with pytest.raises(ExpressionError, match="multiplication overflows"):
+        evaluate("x * 1e300", {"x": np.array([1.0, 1e10])})
+    assert evaluate("x * y", {"x": np.array([np.inf]), "y": 2.0})[0] == math.inf  # not new
+    assert evaluate("*".join(["1" + "0" * 29] * 3), {}) == pytest.approx(1e87)
+    with pytest.raises(ExpressionError, match="beyond 1e308"):
+        evaluate("1" + "0" * 400, {})
+    assert isinstance(evaluate("7 // 2", {}), float)
+
+
+def test_comparisons_are_not_numbers():
+    with pytest.raises(ExpressionError, match="true or false"):
+        evaluate("x < 2", {"x": np.array([1.0, 3.0])})
 
 
 @pytest.mark.parametrize("source,ns,message", [
