@@ -233,7 +233,8 @@ def _text_problem(text: str) -> str | None:
         return None
     if m.group() == "\x00":
         return "a NUL character (\\0) is not allowed in text"
-    return f"a lone surrogate (\\u{ord(m.group()):04x}) is not a character; text must be valid Unicode"
+    return (f"a lone surrogate (\\u{ord(m.group()):04x}) is not a character; text must be "
+            "valid Unicode")
 
 
 def unusable_values(data: Any, source: SourceMap) -> None:

@@ -80,12 +80,13 @@ def same_file(a: Path, b: Path) -> bool:
         return False
 
 
-def refuse_inputs(path: Path, inputs: Iterable[tuple[str, Optional[Path]]], key: str = "-o") -> None:
+def refuse_inputs(path: Path, inputs: Iterable[tuple[str, Optional[Path]]],
+                  key: str = "-o") -> None:
     """Refuse an output that is one of the command's inputs (never overwritten)."""
     for what, source in inputs:
         if source is not None and same_file(path, Path(source)):
-            raise _refuse(path, key, f"output is the {what} {os.path.relpath(source)}, an input of this "
-                                     "command; write to another file")
+            raise _refuse(path, key, f"output is the {what} {os.path.relpath(source)}, an input "
+                                     "of this command; write to another file")
 
 
 def write_atomic(path: Path, text: str, *, force: Optional[bool] = None,

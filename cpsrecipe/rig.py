@@ -422,9 +422,9 @@ class Limits(Strict):
     _positive = positive_fields("max_trial_duration")
 
 
-#: Highest control rate: the daq loop's step takes 65-110 us (p50-p99, README "Loop
-#: timing"), so a 100 us period is the most it can approach; it must also not exceed
-#: ft_sensor.rate (each step averages whole sensor samples).
+#: Highest control rate: the daq loop's step compute time (README, "Loop timing") leaves no
+#: room below a 100 us period; it must also not exceed ft_sensor.rate (each step averages
+#: whole sensor samples).
 MAX_CONTROL_RATE = 10_000.0
 
 

@@ -57,7 +57,8 @@ def write_schemas(folder: Path, *, force: bool = False) -> list[Path]:
     folder = Path(folder)
     if os.path.lexists(folder) and not folder.is_dir():
         raise InputError("schema output must be a folder (it gets recipe.schema.json and "
-                         "rig.schema.json); this is a file", key="-o", location=Location(str(folder)))
+                         "rig.schema.json); this is a file", key="-o",
+                         location=Location(str(folder)))
     paths = {name: folder / name for name in SCHEMAS}
     for name, path in paths.items():
         if folder.is_dir():
