@@ -141,7 +141,16 @@ def test_scanning_piv_through_the_teensy(project):
 
 def test_force_change_reaches_the_command_in_the_same_step(project):
     """End-to-end lag: a load step on the emulated sensor changes the passive axis's
-    command in the step whose samples first carry it (lag = that window + latency)."""
+    command in the step whose samples first carry it (lag = that window + latency).
+
+    The sensor is noiseless here and the drives settle before the tare: then the free
+    axis is exactly at rest until the load comes (with noise, or a tare taken while the
+    drives still settle from homing, it drifts, and once it crosses a step of X's pulse
+    counter the drive's 0.13 mm jump puts the payload's inertia on the sensor)."""
+    rig_file = project / "rigs" / "isu-4axis.yaml"
+    text = rig_file.read_text()
+    assert "noise: 2 mV" in text
+    rig_file.write_text(text.replace("noise: 2 mV", "noise: 0 V"))
     (project / "free.yaml").write_text("""\
 recipe: free-x
 rig: rigs/isu-4axis.yaml
@@ -159,6 +168,7 @@ simulation: {hydro: none}
                     faults={"load_step": {"at": 0.3, "load": [5, 0, 0, 0, 0, 0]}})
     try:
         be.home()
+        be.seat(be.positions())                 # the drives settle from homing
         be.calibrate(0.2)
         be.prepare(trials.trials[0])
         be.seat(be.positions())
@@ -169,8 +179,9 @@ simulation: {hydro: none}
     (_, k_load, _), = [e for e in be.emu.events if e[0] == "load_step"]
     x = seg.data["command"][:, 0]
     v = seg.data["velocity"][:, 0]
-    jump = np.flatnonzero(np.abs(np.diff(v)) > 1e-3)           # 5 N on 2 kg: 2.5 mm/s per ms
-    assert jump[0] + 1 == k_load, (jump[:3], k_load)
+    assert np.all(seg.data["load"][:k_load, 0] == 0) and np.all(v[:k_load] == 0), k_load
+    assert np.all(x[:k_load] == x[0])                 # at rest until the load's step
+    assert v[k_load] > 0                              # ... which moves it, in that step
     assert seg.data["load"][k_load, 0] == pytest.approx(5 * 5 / 8, rel=0.05)  # ramp over the window
     assert x[-1] > x[k_load]
     # the lag in seconds (that window + the sample->command latency) is the machine's:
