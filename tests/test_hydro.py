@@ -195,6 +195,26 @@ def test_make_params_layout_and_defaults():
     assert (p[h.P_CD0], p[h.P_CD90], p[h.P_NU]) == (0.03, 2.0, 1.0e-6)
 
 
+@pytest.mark.parametrize("name", ["theodorsen", "flat_plate"])
+def test_bending_moments_of_a_load_below_the_sensor(name):
+    """A centre of pressure ``depth`` below the sensor (+Z down): the moment about the
+    sensor is r x F with r = (0, 0, depth), Mx = -depth Fy and My = depth Fx; the pivot
+    moment Mz and the force do not depend on it.  A steady 6 deg foil: lift towards +Y
+    bends the sensor about -X."""
+    kin = h.make_kin(theta=math.radians(6.0), thetad=0.3, yd=0.02)
+    at_pivot = one_load(name, params(cd0=0.03), kin)
+    below = one_load(name, params(cd0=0.03, depth=0.19), kin)
+    assert at_pivot[h.L_MX] == at_pivot[h.L_MY] == 0.0
+    assert below[[h.L_FX, h.L_FY, h.L_FZ, h.L_MZ]] == pytest.approx(
+        at_pivot[[h.L_FX, h.L_FY, h.L_FZ, h.L_MZ]], rel=1e-14)
+    assert below[h.L_MX] == pytest.approx(-0.19 * below[h.L_FY], rel=1e-14)
+    assert below[h.L_MY] == pytest.approx(0.19 * below[h.L_FX], rel=1e-14)
+    steady = one_load(name, params(depth=0.19), h.make_kin(theta=math.radians(6.0)))
+    assert steady[h.L_FY] > 0 and steady[h.L_MX] < 0
+    with pytest.raises(ValueError, match="depth"):
+        params(depth=-0.1)
+
+
 def test_make_params_reports_every_bad_value():
     with pytest.raises(ValueError) as err:
         h.make_params(-1.0, 1000.0, 0.0, 0.2, float("nan"))
