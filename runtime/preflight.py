@@ -134,14 +134,20 @@ def _axis_check(trial: Trial, name: str, data: dict, i: int, rig,
                 out: TrialOutcome) -> tuple[AxisPeak, list[str]]:
     """The peaks of one axis's command and what they break."""
     axis, plan, dt = rig.axes[name], trial.axes[name], rig.dt
-    x = data["command"][:, i].astype(np.float64)
-    modes = data["mode"][:, i]
-    vel = data["velocity"][:, i].astype(np.float64)
-    v, a = np.abs(vel), np.abs(data["acceleration"][:, i].astype(np.float64))
+    held = data["command"][:, i]
+    if held.min() == held.max() and not data["velocity"][:, i].any() \
+            and not data["acceleration"][:, i].any():   # held still throughout (a locked axis)
+        return AxisPeak(trial.id, trial.label, name, float(held[0]), 0.0, 0.0, 0, 0,
+                        bool((data["mode"][:, i] == K.MODE_PASSIVE).any()), out.status,
+                        out.exit_reason), []
+    # float32, as recorded: a velocity step |dv| / dt rounds to ~1e-7 of v / dt
+    x, modes, vel = held, data["mode"][:, i], data["velocity"][:, i]
+    v, a = np.abs(vel), np.abs(data["acceleration"][:, i])
     if x.size > 1:
-        a[1:] = np.maximum(a[1:], np.abs(np.diff(vel)) / dt)      # velocity steps
+        np.maximum(a[1:], np.abs(np.diff(vel)) / np.float32(dt), out=a[1:])   # velocity steps
         switch = np.flatnonzero(modes[1:] != modes[:-1]) + 1
-        v[switch] = np.maximum(v[switch], np.abs(x[switch] - x[switch - 1]) / dt)  # position steps
+        step = np.abs(x[switch].astype(float) - x[switch - 1]) / dt           # position steps
+        v[switch] = np.maximum(v[switch], step)
     ks, ka = int(np.argmax(v)), int(np.argmax(a))
     passive = modes == K.MODE_PASSIVE
     peak = AxisPeak(trial.id, trial.label, name, float(x[np.argmax(np.abs(x))]), float(v[ks]),
