@@ -176,3 +176,17 @@ def test_preflight_measures_the_switch_steps_the_static_rule_predicts(tmp_path, 
     # 2 pi 10 deg/s sin(2 pi 0.249 s) = 62.82 deg/s stopped within one step
     assert math.degrees(theta.acceleration) == pytest.approx(62.82e3, rel=1e-3)
     assert accel.endswith("at t=0.250 s (active -> locked switch)"), accel
+
+
+def test_the_in_air_match_tells_the_blend_shapes_apart(tmp_path):
+    """An in-air run corrects a water run with the same prescribed kinematics: a quintic
+    blend commands another motion than a cubic one of the same length."""
+    from cpsrecipe.analysis.corrections import kinematics_key
+
+    keys = []
+    for shape in ("cubic", "quintic"):
+        folder = tmp_path / shape
+        folder.mkdir()
+        _, trials = compile_file(_still_water_blend(folder, shape), [])
+        keys.append(kinematics_key(trials.trials[0]))
+    assert keys[0] != keys[1]

@@ -49,7 +49,7 @@ def kinematics_key(trial: Trial) -> tuple:
                     act.expression or "", tuple(sorted(act.where.items())),
                     tuple(sorted((k, _num(v)) for k, v in act.namespace.items())))
         switches = tuple((s.to, _num(s.time or 0.0), _num(s.clock or 0.0), _num(s.phase or 0.0),
-                          _num(s.blend)) for s in plan.switches)
+                          _num(s.blend), s.blend_shape) for s in plan.switches)
         parts.append((axis, "moving" if traj else "still", traj, switches))
     return tuple(parts)
 
