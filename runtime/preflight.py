@@ -235,10 +235,11 @@ def summary_lines(report: PreflightReport, rig) -> list[str]:
     """One line per axis the trials move: its peak commanded position, speed and
     acceleration over every trial and mode, the speed and acceleration also in % of
     the rig's limits."""
-    lines = []
+    lines, still = [], []
     for name in AXES:
         peaks = [p for p in report.peaks if p.axis == name]
         if not peaks or all(p.speed == 0.0 for p in peaks):
+            still += [name] if peaks else []
             continue
         axis = rig.axes[name]
         rotary = axis.rotary
@@ -252,6 +253,8 @@ def summary_lines(report: PreflightReport, rig) -> list[str]:
             f"({100 * fast.speed / axis.max_speed:.0f} % of the limit, trial {fast.trial}), "
             f"acceleration {_fmt(hard.acceleration, rotary, 'acceleration')} "
             f"({100 * hard.acceleration / axis.max_acceleration:.0f} %, trial {hard.trial})")
+    if still:
+        lines.append(f"preflight: {', '.join(still)} held still in every trial")
     if report.channels is not None and report.trials:
         lines += report.channels.summary()
     return lines

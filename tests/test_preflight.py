@@ -4,6 +4,7 @@ every mode, blends and switches included -- beyond the rig's speed or accelerati
 
 from __future__ import annotations
 
+import math
 import re
 import subprocess
 import sys
@@ -112,3 +113,20 @@ def test_eh_hybrid_old_blends_fail_preflight_and_the_retuned_ones_pass(hybrid_co
     theta = next(l for l in new.stdout.splitlines() if "preflight: passive theta" in l)
     speed, accel = (int(x) for x in re.findall(r"\((\d+) %", theta))
     assert speed < 95 and accel < 80, theta   # margin below the rated 360 deg/s, 10000 deg/s^2
+
+
+def test_preflight_summary_gives_every_axis_in_percent_of_its_limits():
+    """locomotion: Y heaves actively on h0 cos(2 pi f t), so its commanded peaks are
+    2 pi f h0 and (2 pi f)^2 h0 (closed form); X surges passively; Z and theta are held."""
+    recipe = str(ROOT / "recipes" / "locomotion.yaml")
+    out = cps("check", "--preflight", recipe)
+    lines = [l.split(": ", 1)[1] for l in out.stdout.splitlines()]
+    y = next(l for l in lines if l.startswith("preflight: commanded Y"))
+    h0, f = 0.04, 2.0                  # recipes/locomotion.yaml: A, f
+    speed, accel = (float(v) for v in re.findall(r"(?:speed|acceleration) ([0-9.]+) m/s", y))
+    assert speed == pytest.approx(2 * math.pi * f * h0, rel=1e-3)
+    assert accel == pytest.approx((2 * math.pi * f) ** 2 * h0, rel=1e-3)
+    assert re.findall(r"\((\d+) %", y) == [f"{100 * 2 * math.pi * f * h0 / 4:.0f}",
+                                            f"{100 * (2 * math.pi * f) ** 2 * h0 / 10:.0f}"]
+    assert any(l.startswith("preflight: passive X peaks at") for l in lines)
+    assert "preflight: Z, theta held still in every trial" in lines
