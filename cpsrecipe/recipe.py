@@ -231,6 +231,13 @@ class ModeSwitch(Strict):
     def blend_shape(self) -> str:
         return self.blend.shape if isinstance(self.blend, Blend) else "cubic"
 
+    @field_validator("blend", mode="before")
+    @classmethod
+    def _blend_form(cls, v):
+        if isinstance(v, (list, tuple)):
+            raise ValueError("a blend is a time ('0.15 s') or {time: 0.15 s, shape: cubic|quintic}")
+        return v
+
     @model_validator(mode="after")
     def _trigger(self):
         if (self.at is None) == (self.time is None):
