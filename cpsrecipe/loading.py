@@ -74,7 +74,7 @@ def read_text(path: Path, what: str, limit: int = MAX_BYTES) -> bytes:
 def apply_overrides(data: Any, overrides: list[str], file: str) -> Any:
     """``KEY=VALUE`` (dotted path; VALUE read as YAML) applied to the raw data."""
     for item in overrides:
-        where = Location(f"--set {item}")
+        where = Location(f"--set {item if len(item) <= 80 else item[:60] + '...'}")
         if "=" not in item:
             raise InputError("expected KEY=VALUE, e.g. --set flow.U=0.2", location=where)
         key, text = item.split("=", 1)
@@ -82,9 +82,12 @@ def apply_overrides(data: Any, overrides: list[str], file: str) -> Any:
         if not parts:
             raise InputError("empty key", location=where)
         try:
-            value, _ = parse_yaml(text if text.strip() else '""', file="--set")
+            # a value is bounded as a recipe is (a 60,000-value list took 47 s to parse)
+            value, _ = parse_yaml(text if text.strip() else '""', file="--set",
+                                  max_bytes=RECIPE_MAX_BYTES, max_nodes=RECIPE_MAX_NODES)
         except InputError as exc:
-            raise InputError(f"cannot read value {text!r}: {exc.message}", location=where) from None
+            shown = repr(text) if len(text) <= 60 else f"of {len(text):,} characters"
+            raise InputError(f"cannot read value {shown}: {exc.message}", location=where) from None
         node = data
         for i, part in enumerate(parts[:-1]):
             if isinstance(node, dict) and part in node and isinstance(node[part], (dict, list)):
