@@ -37,11 +37,13 @@ def test_static_check_passes_but_preflight_catches_the_passive_travel():
 
 
 def test_preflight_reports_the_passive_peak_of_a_clean_recipe():
-    out = cps("check", "--preflight", RECIPE)
+    """passive-pitch-validation (eh-baseline's heave now saturates Mx: test_six_axis_loads)."""
+    out = cps("check", "--preflight", PPV)
     assert out.returncode == 0, out.stderr
-    line = next(l for l in out.stdout.splitlines() if "preflight: passive Y" in l)
-    peak = float(line.split("peaks at ")[1].split(" m")[0])
-    assert 0.05 < abs(peak) < 0.30   # ~0.11 m of heave, inside the +-0.30 m limits
+    line = next(l for l in out.stdout.splitlines() if "preflight: passive theta" in l)
+    peak = float(line.split("peaks at ")[1].split(" deg")[0])
+    # above the forcing angle S h0 / I = 10 deg (resonance near f/f_n = 1), inside +-90 deg
+    assert 10 < abs(peak) < 90
 
 
 def _ids(text: str) -> list[str]:
