@@ -30,8 +30,11 @@
 # the free pitch strays furthest from the growing sine; the cubic also steps the
 # acceleration by 6 e / T^2 as each blend starts, the quintic not at all.  The phi = 7 pi/4
 # blend must end before the motion does (45 deg = 0.217 s after the last one): 0.20 s; the
-# phi = 3 pi/4 blend has a 0.65 s active segment and takes 0.30 s.  Simulated peaks: 87 % of
-# the rated speed, 62 % of the acceleration (the active sine alone: 75 %, 10 %).
+# phi = 3 pi/4 blend has a 0.65 s active segment and takes 0.30 s.  Simulated peaks: 88 % of
+# the rated speed, 62 % of the acceleration (the active sine alone: 75 %, 10 %), flown with
+# an F/T range wide enough for the whole trial: with the rig file's Mini40 the simulated Mx
+# (the heave force at the centre of pressure) saturates it 1.5 s into the motion, as in
+# eh-baseline -- a matter of the sensor, not of the blends.
 recipe: eh-hybrid
 description: Active pitch with intra-cycle passive segments / passive heave energy harvester (paper section 4.1.2)
 rig: rigs/isu-4axis.yaml
