@@ -11,13 +11,21 @@
 
 from __future__ import annotations
 
+import csv
 import math
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from cpsrecipe.analysis.coefficients import derivative
+from cpsrecipe.analysis.corrections import InertiaTare
+from cpsrecipe.analysis.cycles import phase_average
+from cpsrecipe.analysis.data import Results
+from cpsrecipe.analysis.metrics import Context
 from cpsrecipe.compiler import compile_recipe
 from cpsrecipe.errors import InputError, InputErrors
 from cpsrecipe.loading import load, load_rig, validate
@@ -278,7 +286,7 @@ def test_ratings_from_the_ati_calibration_file_else_the_rig_file():
 
 
 # ------------------------------------------------------------- the in-air correction of C_T
-CPS = str(Path(__import__("sys").executable).with_name("cps"))
+CPS = str(Path(sys.executable).with_name("cps"))
 ONE_TRIAL = ["--set", "sweep.grid.St=[0.6]", "--set", "sweep.grid.theta0=[9 deg]"]
 
 
@@ -289,14 +297,6 @@ def test_inertia_correction_removes_the_payload_thrust_from_the_sims_water_run(t
     -- and its sensor-frame Fx the centripetal m c_x <thetadot^2> (Delta C_T 0.3, the
     issue's "0.25-0.33").  ``cps analyze --inertia`` with the in-air run leaves the
     thrust of a payload on the axis: the hydro model's own."""
-    import subprocess
-
-    from cpsrecipe.analysis.coefficients import derivative
-    from cpsrecipe.analysis.corrections import InertiaTare
-    from cpsrecipe.analysis.cycles import phase_average
-    from cpsrecipe.analysis.data import Results
-    from cpsrecipe.analysis.metrics import Context
-
     shutil.copytree(ROOT / "recipes" / "rigs", tmp_path / "recipes" / "rigs")
     for name in ("active-pitch-validation", "inertia-in-air"):
         shutil.copy(ROOT / "recipes" / f"{name}.yaml", tmp_path / "recipes")
@@ -339,23 +339,18 @@ def test_inertia_correction_removes_the_payload_thrust_from_the_sims_water_run(t
     size = np.sqrt(np.mean(expected ** 2))
     assert size / qcs > 0.3          # the inertial thrust swings C_T by +-0.6 each cycle
     raw_part = wave(water) - wave(ref)
-    print(f"inertial thrust rms {size / qcs:.3f} C_T; raw-ref misfit "
-          f"{np.sqrt(np.mean((raw_part - expected) ** 2)) / size:.3%}; corrected-ref "
-          f"{np.sqrt(np.mean((wave(corrected) - wave(ref)) ** 2)) / size:.3%}")
     assert np.sqrt(np.mean((raw_part - expected) ** 2)) < 0.05 * size
     assert np.sqrt(np.mean((wave(corrected) - wave(ref)) ** 2)) < 0.05 * size
     # the centripetal term alone, in the sensor frame: m c_x <thetadot^2>, Delta C_T ~ 0.3
     mask = water.window_mask()
     centripetal = m * cx * np.mean(thdot[mask] ** 2)
     shift = water.td.load[mask, FX].mean() - ref.td.load[mask, FX].mean()
-    print(f"centripetal dC_T {centripetal / qcs:.3f}, measured {shift / qcs:.3f}")
     assert shift == pytest.approx(centripetal, rel=0.05)
     assert 0.25 < abs(centripetal) / qcs < 0.35
     left = corrected.td.load[mask, FX].mean() - ref.td.load[mask, FX].mean()
     assert abs(left) < 0.05 * abs(centripetal)
     # and the CLI's table: C_T back to the on-axis payload's (the hydro model's own), to
     # the sensor noise and tare of one trial
-    import csv
     c_t = float(next(csv.DictReader((tmp_path / "c.csv").open()))["C_T"])
     assert c_t == pytest.approx(float(np.mean(ref.stat("C_T").mean)), abs=0.02)
 
@@ -364,8 +359,6 @@ def test_inertia_correction_removes_the_payload_thrust_from_the_sims_water_run(t
 def test_preflight_fails_on_a_bending_moment_beyond_the_rating_naming_channel_trial_time():
     """eh-baseline: Fy ~ 13 N at mid-span, 0.19 m below the sensor -> Mx ~ 2.5 N m on the
     Mini40's +-2 N m channel (issue 13): the real rig would saturate, so preflight fails."""
-    import subprocess
-
     out = subprocess.run([CPS, "check", "--preflight", "recipes/eh-baseline.yaml"], cwd=ROOT,
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 2, out.stderr
@@ -378,8 +371,6 @@ def test_preflight_fails_on_a_bending_moment_beyond_the_rating_naming_channel_tr
 
 
 def test_preflight_reports_each_channels_peak_use_of_a_clean_recipe():
-    import subprocess
-
     out = subprocess.run([CPS, "check", "--preflight", "recipes/active-pitch-validation.yaml",
                           *ONE_TRIAL, "--set", "sweep.repeats=1"], cwd=ROOT,
                          capture_output=True, text=True, timeout=600)
@@ -392,3 +383,30 @@ def test_preflight_reports_each_channels_peak_use_of_a_clean_recipe():
     assert use["Fz"] == pytest.approx(100 * 0.8 * G / 120, abs=1)
     assert use["My"] >= 100 * 0.8 * G * 0.007 / 2 - 1
     assert all(0 <= u < 100 for u in use.values())
+
+
+def test_analysis_follows_the_mount_the_vawt_lab_loads_agree(tmp_path):
+    """The vawt's blade through the same orbit with the sensor fixed in the lab (the
+    recipe's, section 4.2) and turning with theta: the stored loads are in different
+    frames (theta turns 5 revolutions), the lab-frame forces cps analyze derives from
+    them agree to the sensor noise."""
+    shutil.copytree(ROOT / "recipes" / "rigs", tmp_path / "recipes" / "rigs")
+    shutil.copy(ROOT / "recipes" / "vawt.yaml", tmp_path / "recipes")
+    short = ["--set", "params.n_orbits=5", "--set", "trial.skip_cycles=2",
+             "--set", "trial.cycles=2"]
+    rows = {}
+    for mount in ("fixed", "turning"):
+        for argv in (["run", "recipes/vawt.yaml", *short, "--set",
+                      f"sensor_mount.orientation={mount}", "-o", f"{mount}.h5"],
+                     ["analyze", f"{mount}.h5", "-o", f"{mount}.csv", "--no-store"]):
+            done = subprocess.run([CPS, *argv], cwd=tmp_path, capture_output=True, text=True,
+                                  timeout=600)
+            assert done.returncode == 0, done.stderr
+        rows[mount] = next(csv.DictReader((tmp_path / f"{mount}.csv").open()))
+    for key in ("F_tan", "F_norm"):
+        fixed, turning = float(rows["fixed"][key]), float(rows["turning"][key])
+        assert fixed == pytest.approx(turning, rel=0.02, abs=0.01), key
+    assert float(rows["fixed"]["F_norm"]) != pytest.approx(0.0, abs=0.3)
+    for mount in ("fixed", "turning"):
+        with Results(tmp_path / f"{mount}.h5") as r:
+            assert r.info.trial_list.sensor_mount == mount
