@@ -150,18 +150,23 @@ def fitted_mass(trial, got, axis: str, cutoff: float, window=None) -> float:
     return float(np.dot(a[i + L], rhs) / np.dot(a[i + L], a[i + L]))
 
 
-SHIPPED = {  # recipe: (axis, trials, cutoff Hz, window)
-    "passive-pitch-validation": ("theta", {0, 12, 39}, 10.0, None),   # f/f_n 0.3, 1.1, 2.9
-    "eh-baseline": ("Y", {0}, 10.0, None),
-    "eh-hybrid": ("Y", {0}, 10.0, None),
-    "locomotion": ("X", {0}, 20.0, (2.5, 6.0)),   # the surge, after the release at 2 s
+# The simulated lift of the harvesters acts at mid-span, 0.19 m below the sensor, and its
+# moment saturates the Mx channel (issue 13 item 4's concern, not the mass's): their fit
+# puts the centre of pressure at the sensor, which changes no force and so not the heave.
+AT_SENSOR = ("sensor_mount.centre_of_pressure=0 m",)
+SHIPPED = {  # recipe: (axis, trials, cutoff Hz, window (default: the recording), overrides)
+    "passive-pitch-validation": ("theta", {0, 12, 39}, 10.0, None, ()),   # f/f_n 0.3, 1.1, 2.9
+    "eh-baseline": ("Y", {0}, 10.0, None, AT_SENSOR),
+    "eh-hybrid": ("Y", {0}, 10.0, None, AT_SENSOR),
+    "locomotion": ("X", {0}, 10.0, (2.5, 5.5), ()),   # the surge, released at 2 s, ends at 6 s
 }
 
 
 @pytest.mark.parametrize("name", list(SHIPPED))
 def test_fitted_effective_mass_is_the_recipes(tmp_path, name):
-    axis, select, cutoff, window = SHIPPED[name]
-    got = run(ROOT / "recipes" / f"{name}.yaml", tmp_path / f"{name}.h5", select=select)
+    axis, select, cutoff, window, overrides = SHIPPED[name]
+    got = run(ROOT / "recipes" / f"{name}.yaml", tmp_path / f"{name}.h5", select=select,
+              overrides=overrides)
     assert set(got) == {f"{i:04d}" for i in select}
     for tid, (trial, stored) in got.items():
         assert stored["status"] == "complete", (tid, stored["exit_reason"])
@@ -172,3 +177,48 @@ def test_fitted_effective_mass_is_the_recipes(tmp_path, name):
               f"({100 * err:+.3f} %)")
         # before issue 13 the fit found m + m_physical: +13 %, +8.6 %, +27 %
         assert abs(err) < 0.01, (tid, fit, m)
+
+
+def test_the_fit_sees_the_double_counted_payload(tmp_path, monkeypatch):
+    """The same fit on a kernel that integrates the effective m against the sensor (the
+    bug of issue 13): it finds m + m_physical, so the check above can fail."""
+    from cpsrecipe.runtime import plan
+
+    monkeypatch.setattr(plan, "virtual_mass", lambda p, rig, axis: p.mass)
+    got = run(ROOT / "recipes" / "eh-baseline.yaml", tmp_path / "double.h5", select={0},
+              overrides=AT_SENSOR)
+    ((trial, stored),) = got.values()
+    m = trial.axes["Y"].passive.mass
+    fit = fitted_mass(trial, stored, "Y", 10.0)
+    print(f"double-counted: m = {m:.4g}, fitted {fit:.4g} ({100 * (fit / m - 1):+.2f} %)")
+    assert fit == pytest.approx(m + payload_mass(RIG, "Y"), rel=0.01)
+
+
+def test_plan_integrates_the_virtual_mass():
+    """P_MASS is m - m_physical for either key; a trial list without virtual_mass (written
+    before it was recorded) still runs, with the rig's payload subtracted."""
+    from cpsrecipe.compiler import compile_recipe
+    from cpsrecipe.loading import validate
+    from cpsrecipe.recipe import Recipe
+    from cpsrecipe.runtime import kernel as K
+    from cpsrecipe.runtime.plan import trial_plan
+    from cpsrecipe.trials import Trial
+    from cpsrecipe.yamlsource import SourceMap
+
+    for key, value, want in (("mass", 3.0, 3.0 - payload_mass(RIG, "Y")),
+                             ("virtual_mass", 3.0, 3.0)):
+        data = {"recipe": "plan-mass", "rig": "rigs/isu-4axis.yaml",
+                "model": {"profile": "plate", "chord": "0.1 m", "span": "0.1 m"},
+                "flow": {"U": 0, "medium": "air"}, "trial": {"duration": "1 s"},
+                "axes": {"Y": {"passive": {key: value, "stiffness": 10}}},
+                "simulation": {"hydro": "none"}}
+        trial = compile_recipe(validate(Recipe, data, SourceMap(), attach_source=True),
+                               RIG).trials[0]
+        assert trial_plan(trial, RIG).passive[1, K.P_MASS] == pytest.approx(want, rel=1e-12)
+        assert trial.axes["Y"].passive.virtual_mass == pytest.approx(want, rel=1e-12)
+        old = trial.model_dump(mode="json")
+        del old["axes"]["Y"]["passive"]["virtual_mass"]          # an older trial list
+        older = Trial.model_validate(old)
+        assert older.axes["Y"].passive.virtual_mass is None
+        assert trial_plan(older, RIG).passive[1, K.P_MASS] == pytest.approx(
+            trial.axes["Y"].passive.mass - payload_mass(RIG, "Y"), rel=1e-12)
