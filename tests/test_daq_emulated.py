@@ -242,6 +242,11 @@ class Running:
         return "".join(self.lines)
 
 
+#: the stopped runs' trial [s]: long enough to be still running when the stop comes, however
+#: slowly a loaded machine starts `cps estop` (it ends at the stop)
+LONG = 120
+
+
 def start_run(project: Path, seconds: float, name: str) -> Running:
     """Start a daq run and return once its trial is RUNNING (the progress line) and has
     been for 0.3 s: then the loop has recorded about 300 steps (it cannot fall 50 steps
@@ -268,27 +273,27 @@ def stopped_trial(project: Path, name: str, run: Running, max_steps: int):
 
 
 def test_ctrl_c_once_is_a_safe_stop(project):
-    run = start_run(project, 8, "sigint")
+    run = start_run(project, LONG, "sigint")
     run.proc.send_signal(signal.SIGINT)
-    rec, err = stopped_trial(project, "sigint", run, 6000)
+    rec, err = stopped_trial(project, "sigint", run, LONG * 1000)
     assert "stopping safely" in err
     assert rec["attrs"]["timing_exit_detail"] == "interrupted: Ctrl-C"
 
 
 def test_ctrl_c_twice_is_an_immediate_stop(project):
-    run = start_run(project, 8, "sigint2")
+    run = start_run(project, LONG, "sigint2")
     run.proc.send_signal(signal.SIGINT)
     run.wait_for("stopping safely")                   # the first one was handled
     run.proc.send_signal(signal.SIGINT)
-    rec, err = stopped_trial(project, "sigint2", run, 6000)
+    rec, err = stopped_trial(project, "sigint2", run, LONG * 1000)
     assert "immediate stop" in err
 
 
 def test_cps_estop_from_a_second_terminal(project):
-    run = start_run(project, 8, "estop")
+    run = start_run(project, LONG, "estop")
     out = cps("estop", "--dir", project, cwd=project)
     assert out.returncode == 0 and f"pid {run.pid}" in out.stdout
-    rec, err = stopped_trial(project, "estop", run, 6000)
+    rec, err = stopped_trial(project, "estop", run, LONG * 1000)
     assert rec["attrs"]["timing_exit_detail"] == "interrupted: e-stop (cps estop)"
     # latched: no daq run starts until it is cleared
     again = cps("run", "estop.yaml", "--backend", "daq", "--device", "emulated", "-o", "x.h5",

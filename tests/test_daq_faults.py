@@ -149,7 +149,9 @@ def test_backend_refuses_z_motion_while_braked(project):
     from cpsrecipe.runtime.plan import move_plan
 
     rig = load_rig(project / "rigs" / "isu-4axis.yaml")[0]
-    be = DaqBackend(rig, project / "rigs", device="emulated", realtime=False)
+    # not a watchdog test: its loop (SCHED_OTHER here) may wait for a busy machine
+    be = DaqBackend(rig, project / "rigs", device="emulated", realtime=False, stall_timeout=10.0,
+                    max_late_steps=10**6)
     try:
         be.home()
         here = be.positions()
