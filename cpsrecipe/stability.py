@@ -144,6 +144,22 @@ def linear_fluid(model: dict, flow: dict, hydro: str) -> LinearFluid:
     return LinearFluid(M, B, K, circ, Gx, Gv, lam if U > 0 else None)
 
 
+def payload_matrix(rig: Rig) -> np.ndarray:
+    """The payload's load on the sensor (6 channels, lab, at theta = 0) is -P q'', q =
+    (X, Y, Z, theta): its mass and inertia about the axis (``payload_mass``) and, for a
+    centre of mass (r_x, r_y) off the theta axis, the cross terms m r of the simulator's
+    plant (tangential m r theta'' and the moment r x -m a)."""
+    P = np.zeros((6, 4))
+    for j, a in enumerate(AXES):
+        P[AXIS_CHANNEL[a], j] = payload_mass(rig, a)
+    if getattr(rig, "payload", None) is not None:
+        m = float(rig.payload.mass)
+        rx, ry = float(rig.payload.centre_of_mass[0]), float(rig.payload.centre_of_mass[1])
+        P[0, 3], P[1, 3] = -m * ry, m * rx
+        P[5, 0], P[5, 1] = -m * ry, m * rx
+    return P
+
+
 # --- the loop -----------------------------------------------------------------------------
 class Loop:
     """One control step of the passive axes ``plans`` (axis -> PassivePlan) as a linear
@@ -163,6 +179,7 @@ class Loop:
         self.mv = {a: (virtual or {}).get(a, virtual_mass(plans[a], rig, a)) for a in self.axes}
         self.n_sub = max(int(round(rig.ft_sensor.rate / rig.control_rate)), 1)
         self.sos = {a: _sos(plans[a], rig) for a in self.axes}
+        self.payload = payload_matrix(rig)
         names: list[tuple] = []
         for a in self.axes:
             names += [(a, "x"), (a, "v"), (a, "a"), (a, "xm"), (a, "vm"), (a, "f")]
@@ -202,10 +219,7 @@ class Loop:
             out[I[("w34",)]] = w34
         else:
             weff = w34
-        load += np.outer(fl.circ, weff)
-        for a in self.axes:
-            j = AXES.index(a)
-            load[AXIS_CHANNEL[a]] -= payload_mass(self.rig, a) * qdd[j]
+        load += np.outer(fl.circ, weff) - self.payload @ qdd
         load *= g
         weight = (self.n_sub + 1) / (2 * self.n_sub)   # the mean of the step's samples
         done: set[str] = set()

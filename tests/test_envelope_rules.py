@@ -212,15 +212,15 @@ CASES = {
                                                     "smallest that passes is 0.005531 kg m^2")]),
          (recipe({"Y": {"passive": {"virtual_mass": "3 kg"}},   # coupled through the plate
                   "theta": {"passive": {"virtual_inertia": "0.006 kg m^2"}}}), [
-             ("axes.Y.passive.virtual_mass", T0 + "Y passive loop gain margin 1.26 is below "
+             ("axes.Y.passive.virtual_mass", T0 + "Y passive loop gain margin 1.23 is below "
                                              "the rig's 2 (limits.passive_min_gain_margin; too "
                                              "close to unstable with the 11 ms lag): virtual "
-                                             "mass 3 kg, the smallest that passes is 21.75 kg"),
-             ("axes.theta.passive.virtual_inertia", T0 + "theta passive loop gain margin 1.26 "
+                                             "mass 3 kg, the smallest that passes is 23.62 kg"),
+             ("axes.theta.passive.virtual_inertia", T0 + "theta passive loop gain margin 1.23 "
                                                     "is below the rig's 2 (limits.passive_min_"
                                                     "gain_margin; too close to unstable with "
                                                     "the 11 ms lag): virtual inertia 0.006 kg "
-                                                    "m^2, the smallest that passes is 0.02513 "
+                                                    "m^2, the smallest that passes is 0.027 "
                                                     "kg m^2")])]),
     "passive_limits": (
         recipe({"Z": {"passive": {"mass": "2 kg", "limits": ["-0.25 m", "0.25 m"]}},
