@@ -266,7 +266,10 @@ class Loop:
         A0, A1 = self.matrices()
 
         def grows(g):
-            return float(np.max(np.abs(np.linalg.eigvals(A0 + g * A1)))) > 1 + GROWTH_TOL
+            A = A0 + g * A1
+            if not np.isfinite(A).all():   # parameters beyond numbers: call it unstable
+                return True
+            return float(np.max(np.abs(np.linalg.eigvals(A)))) > 1 + GROWTH_TOL
 
         lo, hi = 0.0, 1.0
         while not grows(hi):
