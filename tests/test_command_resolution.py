@@ -331,3 +331,31 @@ def test_the_staircase_reaches_the_sensor_as_the_servo_model_predicts():
     expected = math.hypot(staircase, sensor)
     assert float(np.std(resid)) == pytest.approx(expected, rel=0.3), (np.std(resid), expected)
     assert staircase > 2 * sensor     # what the test is about: the levels, not the noise
+
+
+def test_the_vawt_follows_its_pitch_through_the_continuous_ranges_levels():
+    """The vawt over theta's continuous range (0.10-0.56 deg levels) and X's orbit range:
+    the trial completes (over 5-10 kHz its 2.6 deg levels saturate Mx), the command stays
+    within half a level of the exact pitch, and the encoder, a lag later, within a level."""
+    from cpsrecipe.runtime.plan import trial_plan
+    from cpsrecipe.runtime.sim.backend import SimBackend
+    from cpsrecipe.runtime.supervisor import Run, supervise
+
+    loaded, trials = compile_file(ROOT / "recipes" / "vawt.yaml")
+    assert trials.command_ranges == {"X": "orbit", "theta": "continuous"}
+    rig = loaded.rig.driven(trials.command_ranges)
+    out = []
+    assert supervise(Run(rig, SimBackend(rig, RIG_PATH.parent, seed=2), list(trials.trials),
+                         out.append)) is None
+    assert out[0].status == "complete", out[0].exit_reason
+    d = out[0].segment.data
+    exact = trial_plan(trials.trials[0], rig).traj[: len(d["command"]), 3, 0]
+    cmd, meas = d["command"][:, 3].astype(float), d["measured"][:, 3].astype(float)
+    cmap = (*rig.axes["theta"].command.position, *rig.axes["theta"].command.frequency)
+    half = 0.5 * position_step(cmap, exact)
+    assert np.all(np.abs(cmd - exact) <= half + 1e-5)          # float32 of up to 82 rad
+    lag = int(round(rig.lag / rig.dt))
+    tl = trials.trials[0].timeline
+    k0, k1 = int(tl.record_start / rig.dt), int(tl.record_end / rig.dt)
+    err = meas[k0 + lag:k1] - exact[k0:k1 - lag]
+    assert np.abs(err).max() < position_step(cmap, 0.0)        # 0.56 deg
