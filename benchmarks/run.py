@@ -142,8 +142,15 @@ axes:
 """
 
 
-def bench_compile(tmp: Path) -> dict:
-    recipe = tmp / "grid.yaml"
+# the same grid with a sine spun up and down by ramp_cycles (its ramps are searched by
+# windows, not lobes: it cost 145 kB a trial before issue 12)
+SINE_GRID_RECIPE = GRID_RECIPE.replace(
+    "{{trajectory: ramped_sine, amplitude: theta0, frequency: f, ramp_cycles: 3, cycles: 30}}",
+    "{{trajectory: sine, amplitude: theta0, frequency: f, ramp_cycles: 3}}")
+
+
+def bench_compile(tmp: Path, recipe_text: str = GRID_RECIPE, sine: bool = True) -> dict:
+    recipe = tmp / ("grid.yaml" if recipe_text is GRID_RECIPE else "grid-sine.yaml")
     (tmp / "pyproject.toml").write_text("")  # the recipe's project root
     code = ("import time, sys; from cpsrecipe.loading import compile_file; t = time.perf_counter(); "
             f"_, tl = compile_file({str(recipe)!r}); w = time.perf_counter() - t; "
@@ -151,12 +158,15 @@ def bench_compile(tmp: Path) -> dict:
     # the rig must sit inside the recipe's project: copy it next to the recipe
     (tmp / "rigs").mkdir(exist_ok=True)
     shutil.copy(ROOT / "recipes" / "rigs" / "isu-4axis.yaml", tmp / "rigs")
-    recipe.write_text(GRID_RECIPE.format(rig="rigs/isu-4axis.yaml"))
+    recipe.write_text(recipe_text.format(rig="rigs/isu-4axis.yaml"))
     _, rss, out = python(code, cwd=tmp)
     n, wall = out.stdout.split()
     n, wall = int(n), float(wall)
-    return {"trials": n, "seconds": wall, "trials_per_s": n / wall, "peak_rss_mb": rss / 1024,
-            "target_trials_per_s": 20000}
+    result = {"trials": n, "seconds": wall, "trials_per_s": n / wall, "peak_rss_mb": rss / 1024,
+              "target_trials_per_s": 20000}
+    if sine:
+        result["sine_ramp_cycles"] = bench_compile(tmp, SINE_GRID_RECIPE, sine=False)
+    return result
 
 
 def rig_seconds(recipe: str, overrides=()) -> float:
@@ -377,7 +387,9 @@ def report(results: dict) -> None:
     line("first run", "first_run", lambda f: f"cold cache {f['cold_cache_s']:.1f} s, warm "
          f"{f['warm_cache_s']:.1f} s (numba compiling {f['compile_s']:.1f} s)")
     line("compile", "compile", lambda c: f"{c['trials']:,} trials in {c['seconds']:.2f} s = "
-         f"{c['trials_per_s']:,.0f} trials/s (target >= 20,000)")
+         f"{c['trials_per_s']:,.0f} trials/s (target >= 20,000)"
+         + (f"; sine with ramp_cycles {c['sine_ramp_cycles']['trials_per_s']:,.0f} trials/s, "
+            f"{c['sine_ramp_cycles']['peak_rss_mb']:.0f} MB" if "sine_ramp_cycles" in c else ""))
     line("store", "store", lambda s: f"{s['write_mb_per_s']:.0f} MB/s raw written, finalize "
          f"{s['finalize_s']:.2f} s for {s['raw_mb']:.0f} MB")
     for r in results.get("recipes", []) if isinstance(results.get("recipes"), list) else []:

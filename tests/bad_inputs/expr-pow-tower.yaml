@@ -1,4 +1,4 @@
-# 9**9**9 (jinja: (9**9)**9 = 2e77 s)
+# 9**9**9 is 9**(9**9) as in Python: overflows (jinja read it as (9**9)**9 = 2e77 s)
 recipe: bad-input
 rig: ../../recipes/rigs/isu-4axis.yaml
 model: {profile: NACA0012, chord: 7.62 cm, span: 15.2 cm}
