@@ -185,18 +185,25 @@ def check_seed(seed: Optional[int]) -> None:
         raise InputError(f"must be an integer from 0 to {SEED_RANGE[1]} (got {shown}): "
                          "the simulation seeds its noise from 32 bits", key="--seed")
 
+
 @app.command()
 @handles_errors
 def run(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml"),
-        backend: str = typer.Option("sim", "--backend", help="sim or daq"),
+        backend: Optional[str] = typer.Option(None, "--backend",
+                                              help="sim or daq (default sim; a resume: the file's)"),
         device: Optional[str] = typer.Option(None, "--device",
                                              help="daq: the NI device name or 'emulated'"),
         trials: Optional[str] = typer.Option(None, "--trials", help="subset, e.g. 0-9,12"),
         set_: Optional[List[str]] = SetOption,
         output: Optional[Path] = typer.Option(None, "-o", "--output", help="results file (.h5)"),
-        seed: int = typer.Option(0, "--seed", help="random seed of the simulation"),
+        seed: Optional[int] = typer.Option(None, "--seed",
+                                           help="random seed of the simulation (default 0; a "
+                                                "resume: the file's)"),
         resume: Optional[Path] = typer.Option(None, "--resume",
                                               help="finish the incomplete trials of this results file"),
+        rerun_broken: bool = typer.Option(False, "--rerun-broken",
+                                          help="with --resume: rerun trials whose part file or "
+                                               "data are missing or damaged"),
         workers: int = typer.Option(1, "--workers", min=1,
                                     help="sim: run trials on this many processes"),
         scheduler: Optional[str] = typer.Option(None, "--scheduler",
@@ -205,9 +212,9 @@ def run(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml
         oversubscribe: bool = typer.Option(False, "--oversubscribe",
                                            help="start more local workers than the machine "
                                                 "has cores (else capped at the cores)"),
-        log: str = typer.Option("auto", "--log",
-                                help="full (4 kHz raw volts too) or control; auto: full on the "
-                                     "rig, control on the sim"),
+        log: Optional[str] = typer.Option(None, "--log",
+                                          help="full (4 kHz raw volts too) or control; auto "
+                                               "(default): full on the rig, control on the sim"),
         drive_ranges: Optional[List[str]] = typer.Option(
             None, "--drive-ranges", help="daq: the command range each drive is set to, e.g. "
             "theta=pitch (required for every axis with named ranges; checked against the "
@@ -215,11 +222,18 @@ def run(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml
     """Run a recipe's trials on a backend; results go to results/<recipe>-<UTC time>.h5."""
     if output is not None and resume is not None:
         raise InputError("give either -o or --resume, not both", key="-o")
+    if rerun_broken and resume is None:
+        raise InputError("--rerun-broken applies to a resume; give --resume FILE",
+                         key="--rerun-broken")
     if output is not None and output.suffix != ".h5":
         from .errors import Location
 
         raise InputError("the results file must end in .h5", key="-o",
                          location=Location(str(output)))
+    if backend is not None and backend not in ("sim", "daq"):
+        from .runtime.backend import get_backend
+
+        get_backend(backend)  # the registry names it (and may know more backends)
     check_seed(seed)
     if scheduler is not None:
         from .runtime.parallel import check_scheduler
@@ -230,7 +244,7 @@ def run(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml
 
         workers = capped_workers(workers, oversubscribe, _err)
     pool = None
-    if backend == "sim" and (workers > 1 or scheduler is not None):
+    if backend in (None, "sim") and resume is None and (workers > 1 or scheduler is not None):
         from .runtime.parallel import make_pool
 
         pool = make_pool(workers, scheduler)  # first: the workers start up while we compile
@@ -240,19 +254,53 @@ def run(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml
 
             check_output(output, folder_must_exist=False)
         _run(source, backend, device, trials, set_, output, seed, resume, workers, scheduler,
-             log, pool, drive_ranges=drive_ranges)
+             log, pool, rerun_broken, drive_ranges=drive_ranges)
     except BaseException:
         if pool is not None:
             pool.close(cancel=True)
         raise
 
 
+def _resumed_backend(resume: Path, backend: Optional[str],
+                     device: Optional[str]) -> tuple[str, Optional[str]]:
+    """A resume runs on the backend and device its file records (given ones must match:
+    the runner checks them)."""
+    from .errors import Location
+    from .runtime.store import ResultsError, read_root_attrs
+
+    try:
+        root = read_root_attrs(resume)
+    except ResultsError as exc:
+        raise InputError(f"cannot resume: {' '.join(str(exc).split()).removeprefix(f'{resume}: ')}",
+                         key="--resume", location=Location(str(resume))) from None
+    stored = str(root.get("backend", "sim"))
+    backend = backend or stored
+    if device is None and backend == stored:
+        device = str(root.get("device", "")) or None
+    return backend, device
+
+
+def _latched_estops(*folders: Path) -> None:
+    """A latched e-stop (cps estop) in the results folder or the run's folder keeps
+    every run that could move the rig from starting."""
+    from .runtime.daq.backend import control_paths
+
+    for folder in dict.fromkeys(folders):
+        stop_file, _ = control_paths(folder)
+        if stop_file.exists():
+            raise InputError(f"the e-stop is latched ({stop_file} exists); check the rig, then "
+                             f"clear it with: cps estop --clear --dir {folder}", key="estop")
+
+
 def _run(source, backend, device, trials, set_, output, seed, resume, workers, scheduler, log,
-         pool, drive_ranges=None) -> None:
+         pool, rerun_broken=False, drive_ranges=None) -> None:
     from .runtime.process import settle_for_run
     from .runtime.progress import run_with_progress
-    from .runtime.runner import run_source
+    from .runtime.runner import check_run, run_source
 
+    if resume is not None:
+        backend, device = _resumed_backend(resume, backend, device)
+    backend = backend or "sim"
     src = run_source(source, set_ or [])
     selection = parse_selection(trials)
     if selection is not None:
@@ -262,11 +310,17 @@ def _run(source, backend, device, trials, set_, output, seed, resume, workers, s
                              f"{len(src.trials.trials)} trials, 0-{len(src.trials.trials) - 1})",
                              key="--trials")
     options = {}
+    control_dir = (output or resume or Path("results") / "x").parent
     if backend == "daq":  # the real rig (NI device, default from the wiring) or the emulated rig
+        device = device or src.rig.wiring.device
+    run_options = dict(backend=backend, device=device or backend, seed=seed, output=output,
+                       resume=resume, select=selection, workers=workers, scheduler=scheduler,
+                       log=log, rerun_broken=rerun_broken)
+    opening = check_run(src, **run_options)  # envelope, resume: all before anything is written
+    if backend == "daq":
         from .runtime.daq.backend import preflight
 
-        device = device or src.rig.wiring.device
-        control_dir = (output or resume or Path("results") / "x").parent
+        _latched_estops(Path("results"), control_dir)
         from .runtime.daq.drive_ranges import check_drive_ranges
 
         check_drive_ranges(src.trials.command_ranges, src.rig, drive_ranges,
@@ -274,12 +328,22 @@ def _run(source, backend, device, trials, set_, output, seed, resume, workers, s
         preflight(src.rig, device, control_dir)  # no results file before the rig can run
         options = {"backend_options": {"control_dir": control_dir, "report": _err}}
     settle_for_run()
-    report = run_with_progress(src, backend=backend, device=device or backend, seed=seed,
-                               output=output, resume=resume, select=selection, workers=workers,
-                               scheduler=scheduler, log=log, pool=pool, **options)
+    report = run_with_progress(src, pool=pool, opening=opening, **run_options, **options)
     if report.stopped is not None:
+        if report.discarded:
+            _err(f"run stopped before its first trial: {report.stopped.reason}; nothing was "
+                 f"saved (no {report.path} left behind)")
+            raise typer.Exit(EXIT_STOPPED)
+        finish = f"cps run {source} --resume {report.path}"
+        if backend == "daq":
+            finish += f" --backend daq --device {device}" + "".join(
+                f" --drive-ranges {a}={n}" for a, n in src.trials.command_ranges.items())
+        from .runtime.daq.backend import control_paths
+
+        latched = backend == "daq" and control_paths(control_dir)[0].exists()
+        clear = f"cps estop --clear --dir {control_dir}, then " if latched else ""
         _err(f"run stopped: {report.stopped.reason}; data saved in {report.path}; "
-             f"finish it with: cps run {source} --resume {report.path}")
+             f"finish it with: {clear}{finish}")
         raise typer.Exit(EXIT_STOPPED)
 
 

@@ -20,12 +20,12 @@ SHOWN = 3
 
 
 def check_envelope(trials: Sequence[Trial], rig: Rig, file: str = "<trials>",
-                   locate=None) -> None:
+                   locate=None, positions: Optional[Sequence[int]] = None) -> None:
     """The compiler's envelope rules (``cpsrecipe.envelope``, vectorised over the
     batch) on ``trials`` against ``rig``, the rig that will run them; raises
     InputErrors naming each trial, axis and limit.  ``locate(key)`` (a trial list's
     source map) gives a violation's place, ``trials[3].axes.theta.active``, in the
-    file the trials came from."""
+    file the trials came from (``positions``: each trial's place in that list)."""
     from ..envelope import assess
 
     if not trials:
@@ -39,7 +39,7 @@ def check_envelope(trials: Sequence[Trial], rig: Rig, file: str = "<trials>",
         if locate is None:
             where, key = Location(file), v.path
         else:  # the trial's own place in the list
-            key = f"trials[{v.trial}].{v.path}"
+            key = f"trials[{v.trial if positions is None else positions[v.trial]}].{v.path}"
             where = locate(key)
         errors.append(InputError(f"{who}: {v.text}{at}", key=key, location=where))
     if errors:
@@ -77,6 +77,18 @@ def _listed(diffs: list[str]) -> str:
     return "; ".join(diffs[:SHOWN]) + more
 
 
+#: trial fields that report on a trial and do not change what the rig does: the peak
+#: use of each limit (a newer cps may compute it otherwise)
+REPORTED = ("usage",)
+
+
+def trial_changes(old: dict, new: dict) -> list[str]:
+    """:func:`differences` of two trials (model dumps) in what the rig does."""
+    strip = lambda t: {k: v for k, v in t.items() if k not in REPORTED} \
+        if isinstance(t, dict) else t  # noqa: E731
+    return differences(strip(old), strip(new))
+
+
 def trial_differences(old: Sequence[dict], new: Sequence[dict]) -> Optional[str]:
     """The first trials that differ between two trial lists (model dumps), as text
     (``trial 0000: flow.U: 0.1 -> 0.3``), or None if they are the same."""
@@ -84,7 +96,7 @@ def trial_differences(old: Sequence[dict], new: Sequence[dict]) -> Optional[str]
         return f"{len(old)} trials before, {len(new)} now"
     found = []
     for a, b in zip(old, new):
-        diffs = differences(a, b)
+        diffs = trial_changes(a, b)
         if diffs:
             found.append(f"trial {a.get('id', '?')}: {_listed(diffs)}")
     if not found:

@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import sys
 import time
+from contextlib import suppress
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -20,7 +21,8 @@ from .. import __version__
 from ..rig import AXES, LOAD_CHANNELS, Rig
 from ..trials import TrialList
 from .backend import make_backend
-from .store import STORE_DTYPE, PlacedPart, ResultsError, RunWriter, TrialPart, TrialRecord
+from .store import (STORE_DTYPE, PlacedPart, ResultsError, RunState, RunWriter, TrialPart,
+                    TrialRecord)
 from .supervisor import Run, RunStopped, State, TrialOutcome, supervise
 
 
@@ -30,13 +32,17 @@ class SaveFailed(Exception):
 
 @dataclass
 class RunSource:
-    """What a run is made from: the compiled trials and the texts they came from."""
+    """What a run is made from: the compiled trials and the texts they came from.
+    ``envelope_checked``: the trials passed the envelope against ``rig`` already (the
+    compiler's check); otherwise the runner checks them before any reaches a backend."""
 
     trials: TrialList
     recipe_text: str
     rig_text: str
     rig: Rig
     rig_dir: Path
+    envelope_checked: bool = False
+    origin: str = "<trials>"
 
 
 @dataclass
@@ -48,6 +54,7 @@ class RunReport:
     stopped: Optional[RunStopped] = None
     simulated_seconds: float = 0.0
     wall_seconds: float = 0.0
+    discarded: bool = False   # failed before its first trial: nothing kept
 
 
 def is_trial_list(path: Path) -> bool:
@@ -55,15 +62,21 @@ def is_trial_list(path: Path) -> bool:
 
 
 def run_source(path: Path, overrides=()) -> RunSource:
-    """A recipe (compiled now) or a compiled trial list (its recipe checked unchanged)."""
+    """A recipe (compiled now: the compiler checks the envelope) or a compiled trial list,
+    compared with a fresh compile of its recipe with its overrides: a hand-edited list is
+    refused, naming the trial, axis and limit an edited trial breaks (the envelope
+    rules against the rig that will run it), else what differs."""
+    from ..compiler import compile_recipe
     from ..errors import InputError, Location
     from ..loading import compile_file, load, read_text
     from ..yamlsource import parse_yaml
+    from .integrity import check_envelope, trial_changes, trial_differences
 
     if not is_trial_list(path):
         loaded, trials = compile_file(path, overrides)  # each axis over its command range:
         return RunSource(trials, loaded.recipe_text, loaded.rig_text,
-                         loaded.rig.driven(trials.command_ranges), loaded.rig_path.parent)
+                         loaded.rig.driven(trials.command_ranges),
+                         loaded.rig_path.parent, envelope_checked=True, origin=str(path))
     if overrides:
         raise InputError("--set applies to recipes; recompile the trial list instead", key="--set")
     data, source = parse_yaml(read_text(path, "trial list"), file=str(path))
@@ -77,13 +90,32 @@ def run_source(path: Path, overrides=()) -> RunSource:
         raise InputError(f"the recipe this trial list was compiled from ({trials.recipe_file!r}) "
                          "is not there; the results file must carry the recipe text",
                          key="recipe_file", location=source.locate(("recipe_file",)))
+    where = source.locate(("recipe_sha256",))
     loaded = load(recipe_path, trials.overrides)
     if loaded.recipe_sha256 != trials.recipe_sha256 or loaded.rig_sha256 != trials.rig_sha256:
         raise InputError(f"{recipe_path} or its rig changed since this trial list was compiled; "
-                         "recompile it", key="recipe_sha256",
-                         location=source.locate(("recipe_sha256",)))
-    return RunSource(trials, loaded.recipe_text, loaded.rig_text,
-                     loaded.rig.driven(trials.command_ranges), loaded.rig_path.parent)
+                         "recompile it", key="recipe_sha256", location=where)
+    fresh = compile_recipe(loaded.recipe, loaded.rig, recipe_sha256=loaded.recipe_sha256,
+                           rig_sha256=loaded.rig_sha256)
+
+    if trials.command_ranges != fresh.command_ranges:
+        raise InputError(f"the trial list's command_ranges {trials.command_ranges} differ from a "
+                         f"fresh compile of {recipe_path} ({fresh.command_ranges}); recompile it",
+                         key="command_ranges", location=source.locate(("command_ranges",)))
+    rig = loaded.rig.driven(trials.command_ranges)  # each axis over its command range
+    listed = [t.model_dump(mode="json") for t in trials.trials]
+    compiled = [t.model_dump(mode="json") for t in fresh.trials]
+    diff = trial_differences(listed, compiled)
+    if diff is not None:  # the compile passed the envelope; an edited trial may not have
+        edited = [i for i, a in enumerate(listed)
+                  if i >= len(compiled) or trial_changes(a, compiled[i])]
+        check_envelope([trials.trials[i] for i in edited], rig, str(path), source.locate,
+                       positions=edited)
+        raise InputError(f"the trials differ from a fresh compile of {recipe_path} with its "
+                         f"overrides ({diff}); a trial list is not edited by hand: change "
+                         "the recipe and recompile", key="trials", location=source.locate(("trials",)))
+    return RunSource(trials, loaded.recipe_text, loaded.rig_text, rig,
+                     loaded.rig_path.parent, envelope_checked=True, origin=str(path))
 
 
 def default_path(results_dir: Path, recipe: str, now: Optional[datetime] = None) -> Path:
@@ -187,68 +219,149 @@ def trial_record(outcome: TrialOutcome, rig: Rig, log: str = "full") -> TrialRec
                        events=outcome.events, attrs=attrs)
 
 
-def open_writer(src: RunSource, backend: str, device: str, seed: int, output: Optional[Path],
-                resume: Optional[Path], results_dir: Path,
-                log: str = "full") -> tuple[RunWriter, Path, int, set[str], str]:
-    """A new results file, or the one being resumed (checked against the recipe)."""
-    from ..errors import InputError, Location
-    from .store import ResultsError
+@dataclass
+class Opening:
+    """A results file to write, decided (and every check passed) before it is touched."""
 
-    durable = backend != "sim"  # fsync on the rig; the sim's trials are regenerable from the seed
-    if resume is None:
-        path = output or default_path(results_dir, src.trials.recipe)
+    src: RunSource
+    backend: str
+    device: str
+    path: Path
+    seed: int
+    log: str
+    state: Optional[RunState] = None    # a resume: the file as inspected
+    rerun_broken: bool = False
+    trials: list = field(default_factory=list)   # the selected trials (check_run)
+
+    @property
+    def durable(self) -> bool:  # fsync on the rig; the sim's trials are regenerable
+        return self.backend != "sim"
+
+    def open(self) -> tuple[RunWriter, set[str]]:
+        """The writer, and the trials complete already (a resume)."""
+        from ..errors import InputError, Location
+
+        where = Location(str(self.path))
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            writer = RunWriter.create(path, root_attrs(src, backend, device, seed, log),
-                                      durable=durable, **COMPRESSION)
-        except FileExistsError as exc:
+            if self.state is None:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                writer = RunWriter.create(self.path, root_attrs(self.src, self.backend, self.device,
+                                                                self.seed, self.log),
+                                          durable=self.durable, **COMPRESSION)
+            else:
+                writer = RunWriter.resume(self.path, durable=self.durable, state=self.state,
+                                          drop_broken=self.rerun_broken)
+        except FileExistsError:
             raise InputError("a results file (or its .parts folder) of that name exists; choose "
                              "another -o, or finish it with --resume", key="-o",
-                             location=Location(str(path))) from None
+                             location=where) from None
         except (ResultsError, OSError) as exc:
-            raise InputError(f"cannot create the results file: {exc}", key="-o",
-                             location=Location(str(path))) from None
-        writer.merge_as_written = not durable  # consolidate during the run (store docstring)
-        return writer, path, seed, set(), log
+            what = "cannot create the results file" if self.state is None else "cannot resume"
+            raise InputError(f"{what}: {' '.join(str(exc).split())}",
+                             key="-o" if self.state is None else "--resume",
+                             location=where) from None
+        writer.merge_as_written = not self.durable  # consolidate during the run (store docstring)
+        return writer, writer.completed_ids() if self.state is not None else set()
+
+
+def plan_writer(src: RunSource, backend: str, device: str, seed: Optional[int],
+                output: Optional[Path], resume: Optional[Path], results_dir: Path,
+                log: Optional[str] = None, rerun_broken: bool = False) -> Opening:
+    """Decide the results file without writing anything: a new one (refused if it or
+    its parts folder exists), or the one being resumed -- checked against the recipe,
+    the compiled trials, the rig, the backend and device, the seed and the logging
+    it records, and for broken trials."""
+    import os
+
+    from ..errors import InputError, Location
+    from .integrity import broken_trials, check_resume
+    from .store import inspect_run, parts_dir
+
+    if resume is None:
+        path = output or default_path(results_dir, src.trials.recipe)
+        if os.path.lexists(path) or os.path.lexists(parts_dir(path)):
+            raise InputError("a results file (or its .parts folder) of that name exists; choose "
+                             "another -o, or finish it with --resume", key="-o",
+                             location=Location(str(path)))
+        return Opening(src, backend, device, path, 0 if seed is None else int(seed),
+                       log_level(log or "auto", backend))
     try:
-        writer = RunWriter.resume(resume, durable=durable)
+        state = inspect_run(resume)  # read-only: a refused resume leaves the file as it was
     except (ResultsError, OSError) as exc:
-        raise InputError(f"cannot resume: {exc}", key="--resume",
+        text = " ".join(str(exc).split()).removeprefix(f"{resume}: ")
+        raise InputError(f"cannot resume: {text}", key="--resume",
                          location=Location(str(resume))) from None
-    writer.merge_as_written = not durable
-    stored = writer.root_attrs
-    if stored.get("recipe_sha256") != root_attrs(src, backend, device, seed)["recipe_sha256"]:
-        writer.close()
-        raise InputError("the recipe changed since this run started (recipe_sha256 differs); "
-                         "resume with the original recipe", key="--resume")
-    return (writer, Path(resume), int(stored.get("seed", seed)), writer.completed_ids(),
-            str(stored.get("logging", log)))
+    seed, log = check_resume(state.root, src, backend, device, seed,
+                             None if log is None else log_level(log, backend), str(resume))
+    if state.broken and not rerun_broken:
+        broken_trials(state.broken, str(resume))
+    return Opening(src, backend, device, Path(resume), seed, log, state, rerun_broken)
 
 
-def run_trials(src: RunSource, *, backend: str = "sim", device: str = "sim", seed: int = 0,
-               output: Optional[Path] = None, resume: Optional[Path] = None,
-               select: Optional[set[int]] = None, results_dir: Path = Path("results"),
+def check_run(src: RunSource, *, backend: str = "sim", device: Optional[str] = None,
+              seed: Optional[int] = None, output: Optional[Path] = None,
+              resume: Optional[Path] = None, select: Optional[set[int]] = None,
+              results_dir: Path = Path("results"), workers: int = 1,
+              scheduler: Optional[str] = None, log: Optional[str] = None,
+              rerun_broken: bool = False, **_run_options) -> Opening:
+    """Every check of a run, before the results file is touched and before any trial
+    reaches a backend: the backend's name, the selected trials against the envelope of
+    ``src.rig`` (unless the compiler checked them), and a resume against what its file
+    records (``seed``/``log`` None: the file's; given, they must equal it)."""
+    from ..errors import InputError
+    from .backend import get_backend
+    from .integrity import check_envelope
+
+    get_backend(backend)  # an unknown name: InputError before anything is written
+    if (workers > 1 or scheduler is not None) and backend != "sim":
+        raise InputError("--workers and --scheduler run simulations; the daq backend runs on "
+                         "the rig's PC one trial at a time", key="--workers")
+    trials = [t for t in src.trials.trials if select is None or t.index in select]
+    if not src.envelope_checked:
+        check_envelope(trials, src.rig, src.origin)
+    opening = plan_writer(src, backend, device or backend, seed, output, resume, results_dir,
+                          log, rerun_broken)
+    opening.trials = trials
+    return opening
+
+
+def run_trials(src: RunSource, *, backend: str = "sim", device: Optional[str] = None,
+               seed: Optional[int] = None, output: Optional[Path] = None,
+               resume: Optional[Path] = None, select: Optional[set[int]] = None,
+               results_dir: Path = Path("results"),
                on_state: Callable = lambda state, trial, done, total: None,
                stop_requested: Callable[[], bool] = lambda: False,
                backend_options: Optional[dict] = None, workers: int = 1,
-               scheduler: Optional[str] = None, log: str = "auto", pool=None) -> RunReport:
+               scheduler: Optional[str] = None, log: Optional[str] = None, pool=None,
+               rerun_broken: bool = False, opening: Optional[Opening] = None) -> RunReport:
     """Run (or resume) the selected trials; returns what happened.
+
+    :func:`check_run` first (or ``opening``, what it returned for these arguments);
+    ``rerun_broken``: a resume reruns trials whose parts or data are damaged.  A run
+    that stops before its first trial leaves nothing behind.
 
     ``workers > 1`` runs sim trials on that many processes, ``scheduler`` on a
     Dask cluster (``tcp://host:8786``, or ``local`` for a LocalCluster); the
     results file is written here either way; ``pool`` is one made already
     (``parallel.make_pool``), which this call closes.
     """
+    opening = opening or check_run(src, backend=backend, device=device, seed=seed,
+                                   output=output, resume=resume, select=select,
+                                   results_dir=results_dir, workers=workers,
+                                   scheduler=scheduler, log=log, rerun_broken=rerun_broken)
     parallel = workers > 1 or scheduler is not None
-    if parallel and backend != "sim":
-        from ..errors import InputError
-
-        raise InputError("--workers and --scheduler run simulations; the daq backend runs on "
-                         "the rig's PC one trial at a time", key="--workers")
-    trials = [t for t in src.trials.trials if select is None or t.index in select]
-    log = log_level(log, backend)
-    writer, path, seed, done, log = open_writer(src, backend, device, seed, output, resume,
-                                                results_dir, log)
+    backend, device, trials = opening.backend, opening.device, opening.trials
+    path, seed, log = opening.path, opening.seed, opening.log
+    be = None
+    if not parallel:  # before the file: a backend that cannot start leaves nothing behind
+        be = make_backend(backend, src.rig, src.rig_dir, seed=seed, device=device,
+                          raw_volts=(log == "full"), **(backend_options or {}))
+    try:
+        writer, done = opening.open()
+    except BaseException:
+        if be is not None:
+            be.close()
+        raise
     report = RunReport(path)
     todo = [t for t in trials if t.id not in done]
     report.skipped = [t.id for t in trials if t.id in done]
@@ -267,7 +380,6 @@ def run_trials(src: RunSource, *, backend: str = "sim", device: str = "sim", see
         report.simulated_seconds += seconds
 
     start = time.perf_counter()
-    be = None
     try:
         if parallel:
             from .parallel import make_pool, run_parallel, tasks_for
@@ -283,9 +395,6 @@ def run_trials(src: RunSource, *, backend: str = "sim", device: str = "sim", see
                               parts_dir="" if scheduler else str(writer.parts))
             report.stopped = run_parallel(tasks, pool, save_result)
         else:
-            be = make_backend(backend, src.rig, src.rig_dir, seed=seed, device=device,
-                              raw_volts=(log == "full"), **(backend_options or {}))
-
             def save(outcome: TrialOutcome) -> None:
                 save_record(trial_record(outcome, src.rig, log), outcome.status,
                             outcome.segment.steps / src.rig.control_rate)
@@ -301,10 +410,21 @@ def run_trials(src: RunSource, *, backend: str = "sim", device: str = "sim", see
         report.wall_seconds = time.perf_counter() - start
         if be is not None:
             be.close()
-        if report.stopped is None and sys.exc_info()[0] is None:
+        failed = report.stopped is not None or sys.exc_info()[0] is not None
+        if failed and opening.state is None and not writer.trial_ids():
+            writer.discard()  # stopped before its first trial: nothing blocks a rerun
+            report.discarded = True
+        elif failed:
+            if report.stopped is not None:
+                with suppress(ResultsError, OSError):
+                    writer.record_stop(report.stopped.state.value, report.stopped.reason)
+            writer.close()
+        else:
             try:
                 writer.finalize()  # a clean end: one self-contained file (still resumable)
             except ResultsError as exc:
                 report.stopped = RunStopped(State.FAULT, str(exc))
-        writer.close()
+                with suppress(ResultsError, OSError):
+                    writer.record_stop(State.FAULT.value, str(exc))
+            writer.close()
     return report

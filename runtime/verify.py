@@ -162,7 +162,7 @@ def _matches_list(g: h5py.Group, listed: dict, where: str, rep: Report) -> None:
     """The trial as run (its ``trial`` attr, files since issue 3) is the trial of the
     stored trial list with that id: a resume with other --set options or another rig
     would have written other trials into the file."""
-    from .integrity import differences
+    from .integrity import trial_changes
 
     text = _decode(g.attrs.get("trial"))
     if text is None:
@@ -172,7 +172,7 @@ def _matches_list(g: h5py.Group, listed: dict, where: str, rep: Report) -> None:
     except (TypeError, ValueError):
         rep.problem(where, "attr 'trial' is not valid JSON")
         return
-    diffs = differences(listed, ran)
+    diffs = trial_changes(listed, ran)
     if diffs:
         more = f" (and {len(diffs) - 3} more)" if len(diffs) > 3 else ""
         rep.problem(where, "differs from the stored trial list (list -> as run): "

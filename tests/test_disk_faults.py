@@ -129,10 +129,11 @@ def test_file_size_limit_while_writing_a_trial(project: Path, tmp_path):
     run = tmp_path / "limited.h5"
     proc = cps("run", "disk.yaml", "-o", run, "--trials", "0-1", cwd=project, fsize=1 << 20)
     assert proc.returncode == 3, proc.stderr[-3000:]
-    line = one_error_line(proc, "run stopped:")
+    line = one_error_line(proc, "run stopped before its first trial:")
     assert "File too large" in line and f"{run}.parts/0000.h5" in line, line
-    assert intact(run) == []  # the run file exists, with no trial: resumable
-    assert not list((tmp_path / "limited.h5.parts").glob(".*.tmp-*")), "temporaries left behind"
+    # nothing was saved, so nothing is left that would block the same -o (issue 12)
+    assert not run.exists() and not (tmp_path / "limited.h5.parts").exists()
+    assert list(tmp_path.iterdir()) == [], "temporaries left behind"
 
 
 def test_disk_full_at_consolidation(project: Path, two_trials: Path, tmpfs):

@@ -147,7 +147,7 @@ class SimBackend:
                                  self.hp, self.lab_prev, load, cmd, meas, vel, acc, mode, hz,
                                  volts, record, record and volts_wanted, status, *self._scratch)
                 done = last + 1
-                self.time += (k1 - k0) * plan.dt
+                self.time += (done - k0) * plan.dt  # a fault ends the chunk at its step
                 code = int(status[0])
                 if code != K.OK:
                     break
