@@ -41,17 +41,11 @@ def show_results(path: Path, console: Console | None = None) -> dict:
     for key in PROVENANCE:
         if key in attrs:
             console.print(Text(f"  {key:<14} {_text(attrs[key])}"))
-    table = Table(title="trials")
-    for col in ("id", "status", "repeat", "samples", "exit reason"):
-        table.add_column(col)
-    for t in info["trials"]:
-        style = {"complete": "green", "aborted": "yellow", "faulted": "red"}.get(t.status, "")
-        table.add_row(Text(_text(t.id)), Text(_text(t.status), style=style), str(t.repeat),
-                      str(t.n_samples), Text(_text(t.exit_reason)))
-    for tid, status in info.get("unlinked", {}).items():  # a killed run: resume adopts them
-        table.add_row(Text(_text(tid)), Text(_text(status), style="dim"), "", "",
-                      Text("written, not linked yet (cps run --resume adopts it)"))
-    console.print(table)
+    rows = [(_text(t.id), _text(t.status), str(t.repeat), str(t.n_samples), _text(t.exit_reason))
+            for t in info["trials"]]
+    rows += [(_text(tid), _text(status), "", "", "written, not linked yet (cps run --resume "
+              "adopts it)") for tid, status in info.get("unlinked", {}).items()]
+    console.print(_table(rows) if len(rows) <= PLAIN_ROWS else _plain_table(rows))
     counts = dict(info.get("counts", {}))
     for status in info.get("unlinked", {}).values():
         counts[status] = counts.get(status, 0) + 1
@@ -63,6 +57,37 @@ def show_results(path: Path, console: Console | None = None) -> dict:
     for text in _state(info):
         console.print(Text(_text(text)))
     return info
+
+
+COLUMNS = ("id", "status", "repeat", "samples", "exit reason")
+STYLES = {"complete": "green", "aborted": "yellow", "faulted": "red"}
+#: above this many trials the table is printed as aligned plain lines: rich lays out each
+#: row of a Table (10,000 trials: most of the time of cps show)
+PLAIN_ROWS = 1000
+
+
+def _table(rows) -> Table:
+    table = Table(title="trials")
+    for col in COLUMNS:
+        table.add_column(col)
+    for tid, status, repeat, n, reason in rows:
+        style = STYLES.get(status, "") if n else "dim"
+        table.add_row(Text(tid), Text(status, style=style), repeat, n, Text(reason))
+    return table
+
+
+def _plain_table(rows) -> Text:
+    """The trials table as aligned columns (the same cells, statuses coloured)."""
+    widths = [max(len(col), *(len(r[i]) for r in rows)) for i, col in enumerate(COLUMNS)]
+    out = Text("trials\n" + "  ".join(c.ljust(w) for c, w in zip(COLUMNS, widths)).rstrip()
+               + "\n" + "  ".join("-" * w for w in widths) + "\n")
+    for tid, status, repeat, n, reason in rows:
+        out.append(tid.ljust(widths[0]) + "  ")
+        out.append(status.ljust(widths[1]), style=STYLES.get(status, "") if n else "dim")
+        out.append("  " + "  ".join(v.ljust(w) for v, w in zip((repeat, n, reason),
+                                                               widths[2:])).rstrip() + "\n")
+    out.rstrip()
+    return out
 
 
 def _listed(attrs: dict) -> int | None:

@@ -245,3 +245,29 @@ def test_results_files_respect_the_umask(tmp_path, umask, expected):
         os.umask(old)
     assert during == [expected] * len(during) and len(during) == 2
     assert mode(path) == expected
+
+
+def test_show_prints_a_long_table_plain(results, monkeypatch):
+    """Above PLAIN_ROWS trials the table is aligned plain lines (rich's layout of each row was
+    most of a 10,000-trial show): the same cells, escaped the same way."""
+    import io
+
+    from rich.console import Console
+
+    from cpsrecipe.runtime import show
+
+    def shown() -> str:
+        out = io.StringIO()
+        show.show_results(results, console=Console(file=out, width=200, highlight=False,
+                                                   soft_wrap=True))
+        return out.getvalue()
+
+    table = shown()
+    monkeypatch.setattr(show, "PLAIN_ROWS", 0)
+    plain = shown()
+    assert "┃ id " in table and "┃" not in plain
+    lines = plain.splitlines()
+    head = lines.index("trials")
+    assert lines[head + 1].split() == ["id", "status", "repeat", "samples", "exit", "reason"]
+    assert lines[head + 3].split() == ["0000", "complete", "0", "50", "done\\x1b[2J"]
+    assert lines[head + 4] == "1 complete"
