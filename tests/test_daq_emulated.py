@@ -244,17 +244,18 @@ class Running:
 
 #: the stopped runs' trial [s]: long enough to be still running when the stop comes, however
 #: slowly a loaded machine starts `cps estop` (it ends at the stop)
-LONG = 120
+LONG = 60
 
 
 def start_run(project: Path, seconds: float, name: str) -> Running:
-    """Start a daq run and return once its trial is RUNNING (the progress line) and has
-    been for 0.3 s: then the loop has recorded about 300 steps (it cannot fall 50 steps
-    behind without stopping on late steps)."""
+    """Start a daq run and return once its trial is RUNNING (the progress line, printed as
+    the state begins: the trial's plan is built, then the loop starts) and has been for
+    1.5 s, so that the loop has been stepping for a while when the stop comes (a stop
+    before its first step is also a clean stop, with no samples to keep)."""
     run = Running(project, name, seconds)
     run.wait_for("cps: trial 0000 RUNNING")
     assert (project / "cps-run.pid").exists()
-    time.sleep(0.3)
+    time.sleep(1.5)
     return run
 
 

@@ -420,7 +420,9 @@ def test_estop_latency(project, how, reps):
     for i in range(reps):
         r, rec, be = stop_latency(project, how, f"estop{i}")
         assert rec["status"] == "aborted" and rec["exit_reason"] == "interrupted (Ctrl-C or e-stop)"
-        assert_kept(rec, 590, 680)                        # 0.6 s of the trial, all saved
+        # the 0.6 s before the request (less the <= 50 late steps the loop may owe), all
+        # saved, and stopped well before the trial's 1800 steps (how soon: the asserts below)
+        assert_kept(rec, 550, 1500)
         assert_safe(be)
         runs.append(r)
     for r in runs:
