@@ -917,16 +917,17 @@ def usage(ctx: Context) -> list[dict[str, dict[str, float]]]:
                 per[i] = dict(zip(names, row))
         for i, plan in ctx.having(name, "passive"):
             if per[i] is not None:
-                _passive_usage(per[i], axis, plan)
+                _passive_usage(per[i], axis, plan, payload_mass(ctx.rig, name))
         if ctx.shared(name) is not None and not idx.size:
-            use = _static_usage(axis, ctx.shared(name))
+            use = _static_usage(axis, ctx.shared(name), payload_mass(ctx.rig, name))
             per = [dict(use) for _ in plans]
         elif idx.size < len(plans):
             static: dict[int, dict[str, float]] = {}  # per distinct plan: passive/lock use
             for i, plan in enumerate(plans):
                 if per[i] is None:
                     if id(plan) not in static:
-                        static[id(plan)] = _static_usage(axis, plan)
+                        static[id(plan)] = _static_usage(axis, plan,
+                                                         payload_mass(ctx.rig, name))
                     per[i] = dict(static[id(plan)])
         per_axis.append(per)
     rows = [dict(zip(ctx.axes, row)) for row in zip(*per_axis)]
@@ -937,18 +938,20 @@ def usage(ctx: Context) -> list[dict[str, dict[str, float]]]:
     return rows
 
 
-def _passive_usage(per: dict[str, float], axis, plan: AxisPlan) -> None:
+def _passive_usage(per: dict[str, float], axis, plan: AxisPlan, payload: float) -> None:
     per["position"] = round(max(per.get("position", 0.0),
                                 _position_fraction(axis, plan.passive.limits)), 6)
-    p = plan.passive  # the compiler records m_virtual; m_physical / m is the use of eq. 1
-    per["mass"] = round(float((p.mass - p.virtual_mass) / p.mass), 6)
+    p = plan.passive  # m_physical / m is the use of eq. 1 (m_virtual = 0 at 1.0)
+    phys = p.mass - p.virtual_mass if p.virtual_mass is not None else payload  # older lists
+    per["mass"] = round(float(phys / p.mass), 6)
 
 
-def _static_usage(axis, plan: AxisPlan) -> dict[str, float]:
-    """The use of a plan without an active part: its passive limits, or where it is locked."""
+def _static_usage(axis, plan: AxisPlan, payload: float) -> dict[str, float]:
+    """The use of a plan without an active part: its passive limits, or where it is locked;
+    ``payload`` the axis's m_physical."""
     per: dict[str, float] = {}
     if plan.passive is not None:
-        _passive_usage(per, axis, plan)
+        _passive_usage(per, axis, plan, payload)
     if plan.lock_position is not None and not per:
         per["position"] = round(_position_fraction(axis, plan.lock_position), 6)
     return per

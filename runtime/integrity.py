@@ -53,6 +53,8 @@ def differences(old: Any, new: Any, path: str = "") -> list[str]:
         out = []
         for key in list(old) + [k for k in new if k not in old]:
             sub = f"{path}.{key}" if path else str(key)
+            if key in RECORDED_SINCE and old.get(key) is None:
+                continue  # an older list did not record it: derived from what is compared
             if key not in new:
                 out.append(f"{sub}: removed (was {_short(old[key])})")
             elif key not in old:
@@ -80,6 +82,9 @@ def _listed(diffs: list[str]) -> str:
 #: trial fields that report on a trial and do not change what the rig does: the peak
 #: use of each limit (a newer cps may compute it otherwise)
 REPORTED = ("usage",)
+#: fields a newer cps records that older trial lists lack, derived from fields that are
+#: compared (a passive plan's virtual_mass is its mass less the rig's payload, issue 13)
+RECORDED_SINCE = ("virtual_mass",)
 
 
 def trial_changes(old: dict, new: dict) -> list[str]:

@@ -222,3 +222,29 @@ def test_plan_integrates_the_virtual_mass():
         assert older.axes["Y"].passive.virtual_mass is None
         assert trial_plan(older, RIG).passive[1, K.P_MASS] == pytest.approx(
             trial.axes["Y"].passive.mass - payload_mass(RIG, "Y"), rel=1e-12)
+
+
+def test_an_older_trial_list_still_runs(tmp_path):
+    """A trial list written before virtual_mass was recorded is the same compile (it is
+    derived from the mass and the rig, which are compared), and runs with m_virtual."""
+    import subprocess
+    import sys
+
+    from cpsrecipe.runtime import kernel as K
+    from cpsrecipe.runtime.plan import trial_plan
+
+    path = project(tmp_path, (ROOT / "recipes" / "locomotion.yaml").read_text(), "locomotion")
+    new = tmp_path / "loco.trials.yaml"
+    cps = Path(sys.executable).parent / "cps"
+    done = subprocess.run([str(cps), "compile", str(path), "-o", str(new)], capture_output=True,
+                          text=True, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    text = new.read_text()
+    assert "virtual_mass: 3.0" in text
+    old = tmp_path / "loco-old.trials.yaml"
+    old.write_text("".join(line for line in text.splitlines(keepends=True)
+                           if "virtual_mass" not in line))
+    src = run_source(old)
+    trial = src.trials.trials[0]
+    assert trial.axes["X"].passive.virtual_mass is None
+    assert trial_plan(trial, src.rig).passive[0, K.P_MASS] == pytest.approx(3.0, rel=1e-12)
