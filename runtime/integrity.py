@@ -144,6 +144,12 @@ def check_resume(root: dict, src, backend: str, device: str, seed: Optional[int]
         stored = json.loads(root.get("trial_list", "")).get("trials", [])
     except (TypeError, ValueError, AttributeError):
         refuse("the file's stored trial list is not readable (check it with cps verify)")
+    if any(isinstance(plan, dict) and isinstance(plan.get("passive"), dict)
+           and plan["passive"].get("virtual_mass") is None
+           for t in stored if isinstance(t, dict) for plan in (t.get("axes") or {}).values()):
+        refuse("the run was started by a cps that integrated a passive axis's effective mass "
+               "against the sensor (the payload counted twice, before issue 13): its trials "
+               "and new ones would differ in physics; start a new run")
     now = json.loads(src.trials.model_dump_json())["trials"]
     diff = trial_differences(stored, now)
     if diff is not None:

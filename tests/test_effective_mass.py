@@ -248,3 +248,24 @@ def test_an_older_trial_list_still_runs(tmp_path):
     trial = src.trials.trials[0]
     assert trial.axes["X"].passive.virtual_mass is None
     assert trial_plan(trial, src.rig).passive[0, K.P_MASS] == pytest.approx(3.0, rel=1e-12)
+
+
+def test_a_run_started_before_the_fix_is_not_resumed(tmp_path):
+    """Its trials integrated the effective mass; new ones would not: refused, not mixed."""
+    import h5py
+    import hdf5plugin  # noqa: F401  (the results' Blosc filter)
+
+    from cpsrecipe.errors import InputError
+
+    path = project(tmp_path, (ROOT / "recipes" / "passive-pitch-validation.yaml").read_text(),
+                   "passive-pitch-validation")
+    out = tmp_path / "old.h5"
+    src = run_source(path)
+    run_trials(src, backend="sim", seed=7, output=out, select={0})
+    with h5py.File(out, "r+") as f:                 # as a cps before issue 13 wrote it
+        listed = json.loads(f.attrs["trial_list"])
+        for t in listed["trials"]:
+            t["axes"]["theta"]["passive"].pop("virtual_mass")
+        f.attrs["trial_list"] = json.dumps(listed)
+    with pytest.raises(InputError, match="effective mass"):
+        run_trials(run_source(path), backend="sim", seed=7, output=out, resume=out)
