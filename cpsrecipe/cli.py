@@ -433,7 +433,8 @@ def _reading_results(*paths: Optional[Path]):
     except (InputError, InputErrors):
         raise
     except ResultsError as exc:
-        raise InputError(" ".join(str(exc).split()), location=where) from None
+        raise InputError(" ".join(str(exc).split()).removeprefix(f"{where}: "),
+                         location=where) from None
     except pydantic.ValidationError as exc:
         raise InputError(f"the stored trial list or a trial is not valid: "
                          f"{str(exc).splitlines()[0]} (check the file with: cps verify "
@@ -487,8 +488,10 @@ def report(results: Path = typer.Argument(..., help="results file (.h5)"),
     settings = _analysis_settings(bins, cycles, exclude_ramps)
     inputs = _results_inputs(results, inertia, drag)
     # -o named: an existing file needs --force; the default <results>.html is cps's own
-    check_output(output if output is not None else results.with_suffix(".html"),
-                 force=force if output is not None else None, inputs=inputs)
+    if output is not None:
+        check_output(output, force=force, inputs=inputs)
+    elif results.is_file():  # (else the results file is what is wrong: said below)
+        check_output(results.with_suffix(".html"), inputs=inputs)
     with _reading_results(results, inertia, drag):
         report_command(results, output, inertia=inertia, drag=drag, settings=settings)
 

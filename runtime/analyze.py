@@ -195,7 +195,8 @@ def analyze_command(results: Path, *, inertia: Optional[Path] = None, drag: Opti
     try:
         table = analyze(results, inertia=inertia, drag=drag, settings=settings or Settings())
     except ResultsError as exc:
-        raise InputError(str(exc), location=Location(str(results))) from None
+        raise InputError(str(exc).removeprefix(f"{results}: "),
+                         location=Location(str(results))) from None
     console.print(_headline_table(table))
     notes: dict[str, list[str]] = {}
     for r in table.rows:
@@ -208,7 +209,8 @@ def analyze_command(results: Path, *, inertia: Optional[Path] = None, drag: Opti
         try:
             write_analysis(results, table)
         except ResultsError as exc:
-            raise InputError(str(exc), location=Location(str(results))) from None
+            raise InputError(str(exc).removeprefix(f"{results}: "),
+                             location=Location(str(results))) from None
         console.print(f"stored /analysis in {results}")
     if output is not None:
         write_atomic(output, table.to_csv())

@@ -271,3 +271,13 @@ def test_show_prints_a_long_table_plain(results, monkeypatch):
     assert lines[head + 1].split() == ["id", "status", "repeat", "samples", "exit", "reason"]
     assert lines[head + 3].split() == ["0000", "complete", "0", "50", "done\\x1b[2J"]
     assert lines[head + 4] == "1 complete"
+
+
+@pytest.mark.parametrize("command", ["analyze", "report"])
+def test_a_missing_results_file_is_named_once(tmp_path, command):
+    proc = cps(command, "nope.h5", cwd=tmp_path)
+    assert proc.returncode == 2
+    assert proc.stderr == "nope.h5: no such results file\n"
+    proc = cps(command, "/dev/zero", cwd=tmp_path)
+    assert proc.returncode == 2 and proc.stderr.startswith("/dev/zero: not an HDF5 file")
+    assert list(tmp_path.iterdir()) == []

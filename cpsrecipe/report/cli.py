@@ -36,7 +36,8 @@ def report_command(results: Path, output: Optional[Path], *, inertia: Optional[P
     try:
         out, rep = write_report(results, output, inertia=inertia, drag=drag, settings=settings)
     except ResultsError as exc:
-        raise InputError(str(exc), location=Location(str(results))) from None
+        raise InputError(str(exc).removeprefix(f"{results}: "),
+                         location=Location(str(results))) from None
     print(f"{out}: {len(rep.blocks)} figures ({', '.join(b.key for b in rep.blocks)}), "
           f"{len(rep.table.rows)} trials")
     for e in rep.errors:
