@@ -131,3 +131,5 @@ limits:
   max_trials: 100000
   max_trial_duration: 4 h
   passive_max_omega_dt: 0.2
+  passive_min_gain_margin: 2   # the passive loop's gain margin with the lag (docs/stability.md):
+                               # 6 dB, the customary minimum; a payload or added mass twice the model's
