@@ -542,7 +542,7 @@ class _Compiler:
     def trials(self, axis_cols, timing, piv_cols) -> list[Trial]:
         r = self.recipe
         names = list(self.ns)
-        scalars = [dict(zip(names, row)) for row in zip(*(self.ns[k].tolist() for k in names))]
+        scalars = [dict(zip(names, row)) for row in zip(*(_floats(self.ns[k]) for k in names))]
         timelines = self.timelines(timing)
         durations = timing["duration"].tolist()
         axes = {axis: self.axis_plans(axis, r.axes[axis], axis_cols[axis], scalars, piv_cols,
@@ -553,15 +553,19 @@ class _Compiler:
             hydro = "none" if r.flow.medium == "air" else "theodorsen"
         profile, medium = r.model.profile, r.flow.medium
         sweep_names = [k for k in self.sweep_names if k in self.ns]
-        sweeps = [dict(zip(sweep_names, row))
-                  for row in zip(*(self.ns[k].tolist() for k in sweep_names))] \
-            if sweep_names else [{} for _ in range(self.n)]
+        sweeps = [{k: s[k] for k in sweep_names} for s in scalars]
+        # one model and one flow record for every trial when they are the same in all
+        model = {"profile": profile, **{k: scalars[0][k] for k in ("chord", "span", "pivot")}} \
+            if all(_bitwise_constant(self.ns[k]) for k in ("chord", "span", "pivot")) else None
+        flow = {"U": scalars[0]["U"], "medium": medium, "rho": scalars[0]["rho"],
+                "nu": scalars[0]["nu"]} \
+            if all(_bitwise_constant(self.ns[k]) for k in ("U", "rho", "nu")) else None
         return Trial.trusted_many(
             {"id": self.ids[i], "index": i, "repeat": rep, "label": self.labels[i], "sweep": sw,
              "params": s,
-             "model": {"profile": profile, "chord": s["chord"], "span": s["span"],
-                       "pivot": s["pivot"]},
-             "flow": {"U": s["U"], "medium": medium, "rho": s["rho"], "nu": s["nu"]},
+             "model": model or {"profile": profile, "chord": s["chord"], "span": s["span"],
+                                "pivot": s["pivot"]},
+             "flow": flow or {"U": s["U"], "medium": medium, "rho": s["rho"], "nu": s["nu"]},
              "hydro": hydro, "timeline": tl, "axes": dict(zip(AXES, plans)), "piv": piv,
              "usage": {}}
             for i, (s, sw, rep, tl, piv, plans) in enumerate(zip(
@@ -569,7 +573,7 @@ class _Compiler:
 
     def timelines(self, timing) -> list[Timeline]:
         clock = [None] * self.n if timing["clock"] is None else timing["clock"].tolist()
-        columns = [timing[k].tolist() for k in ("before", "duration", "after", "total", "start",
+        columns = [_floats(timing[k]) for k in ("before", "duration", "after", "total", "start",
                                                 "end")]
         return Timeline.trusted_many(
             {"settle_before": b, "duration": d, "settle_after": a, "total": t, "clock": c,
@@ -624,7 +628,7 @@ class _Compiler:
                                            namespace={k: s[k] for k in used if k in s})
                     for s in scalars]
         keys = list(cols)
-        columns = zip(*(cols[k].tolist() for k in keys))
+        columns = zip(*(_floats(cols[k]) for k in keys))
         if spec.trajectory != "ramped_sine" and "ramp_cycles" in cols:  # ramp_phase spins
             at = keys.index("ramp_cycles")                               # down at the end
             params = [dict(zip(keys, row), duration=d) if row[at] > 0 else dict(zip(keys, row))
@@ -674,6 +678,15 @@ class _Compiler:
                                                   time=t, clock=k, phase=p)
                                for b, t, k, p in zip(c["blend"].tolist(), time, clock, phase)])
         return [list(per) for per in zip(*per_switch)] if per_switch else [[] for _ in range(n)]
+
+
+def _floats(col: np.ndarray) -> list[float]:
+    """``col.tolist()``, with one float object shared by every trial when the column is
+    constant bit for bit (a parameter, the chord, a settle): a record of a large sweep
+    would otherwise hold its own copy of each (24 bytes a field, a few hundred a trial)."""
+    if col.size > 1 and _bitwise_constant(col):
+        return [float(col[0])] * col.size
+    return col.tolist()
 
 
 def _bitwise_constant(values: list[float]) -> bool:

@@ -920,7 +920,7 @@ def usage(ctx: Context) -> list[dict[str, dict[str, float]]]:
                 _passive_usage(per[i], axis, plan, payload_mass(ctx.rig, name))
         if ctx.shared(name) is not None and not idx.size:
             use = _static_usage(axis, ctx.shared(name), payload_mass(ctx.rig, name))
-            per = [dict(use) for _ in plans]
+            per = [use] * len(plans)  # one record, as the plan is one (records are frozen)
         elif idx.size < len(plans):
             static: dict[int, dict[str, float]] = {}  # per distinct plan: passive/lock use
             for i, plan in enumerate(plans):
