@@ -66,19 +66,21 @@ def commanded_ranges(ctx: Context, name: str, active: bool = True) -> tuple[np.n
     leaving out active trajectories, whose command frequency ``command_frequency`` checks)."""
     n = len(ctx.trials)
     start = np.array(ctx.column(name, "start_position"), dtype=float)
+    if not active:  # an active start is the trajectory's first sample
+        start[np.array(ctx.column(name, "start_mode")) == "active"] = np.nan
     lo, hi = start.copy(), start.copy()
     lock = np.array(ctx.column(name, "lock_position"), dtype=float)  # None -> NaN
     has = ~np.isnan(lock)
-    lo[has], hi[has] = np.minimum(lo[has], lock[has]), np.maximum(hi[has], lock[has])
+    lo[has], hi[has] = np.fmin(lo[has], lock[has]), np.fmax(hi[has], lock[has])
     idx, pk = ctx.active(name)
     if idx.size and active:
-        lo[idx], hi[idx] = np.minimum(lo[idx], pk.x_min), np.maximum(hi[idx], pk.x_max)
+        lo[idx], hi[idx] = np.fmin(lo[idx], pk.x_min), np.fmax(hi[idx], pk.x_max)
     for i, plan in ctx.having(name, "passive"):
         p_lo, p_hi = plan.passive.limits
-        lo[i], hi[i] = min(lo[i], p_lo), max(hi[i], p_hi)
+        lo[i], hi[i] = np.fmin(lo[i], p_lo), np.fmax(hi[i], p_hi)
     for i, t in enumerate(ctx.trials):
         if t.piv is not None and t.piv.axis == name:
-            lo[i], hi[i] = min(lo[i], t.piv.position), max(hi[i], t.piv.position)
+            lo[i], hi[i] = np.fmin(lo[i], t.piv.position), np.fmax(hi[i], t.piv.position)
     assert lo.shape == (n,)
     return lo, hi
 

@@ -58,21 +58,27 @@ class CommandRanges(Strict):
     (``axes.<axis>.command_range``, else ``default``); ``cps run --backend daq`` checks
     it against what the drive is set to (``--drive-ranges``)."""
 
-    default: str = Field(description="the range of a recipe that selects none")
     ranges: dict[str, CommandMap] = Field(description="name -> {position, frequency}")
+    default: str = Field(description="the range of a recipe that selects none")
 
-    @model_validator(mode="after")
-    def _default_is_a_range(self):
-        if not self.ranges:
+    @field_validator("ranges")
+    @classmethod
+    def _named_ranges(cls, v):
+        if not v:
             raise ValueError("command.ranges must name at least one range")
-        for name in self.ranges:
+        for name in v:
             if not name.isidentifier():
                 raise ValueError(f"command range name {name!r} must be a word "
                                  "(letters, digits, _)")
-        if self.default not in self.ranges:
-            raise ValueError(f"command.default {self.default!r} is not one of the ranges "
-                             f"({', '.join(self.ranges)})")
-        return self
+        return v
+
+    @field_validator("default")
+    @classmethod
+    def _default_is_a_range(cls, v, info):
+        ranges = info.data.get("ranges")
+        if ranges is not None and v not in ranges:
+            raise ValueError(f"{v!r} is not one of the ranges ({', '.join(ranges)})")
+        return v
 
     def select(self, name: Optional[str] = None) -> CommandMap:
         return self.ranges[self.default if name is None else name]
@@ -97,8 +103,8 @@ def _command_form(value) -> str:
     """``command:`` is one map (``{position, frequency}``, the original form) or named
     ranges (``{ranges, default}``)."""
     if isinstance(value, dict):
-        return "ranges" if "ranges" in value or "default" in value else "map"
-    return "ranges" if isinstance(value, CommandRanges) else "map"
+        return "named" if "ranges" in value or "default" in value else "single"
+    return "named" if isinstance(value, CommandRanges) else "single"
 
 
 class Transmission(Strict):
@@ -234,11 +240,11 @@ class RotaryCommandRanges(CommandRanges):
     ranges: dict[str, RotaryCommandMap]
 
 
-LinearCommand = Annotated[Union[Annotated[LinearCommandMap, Tag("map")],
-                                Annotated[LinearCommandRanges, Tag("ranges")]],
+LinearCommand = Annotated[Union[Annotated[LinearCommandMap, Tag("single")],
+                                Annotated[LinearCommandRanges, Tag("named")]],
                           Discriminator(_command_form)]
-RotaryCommand = Annotated[Union[Annotated[RotaryCommandMap, Tag("map")],
-                                Annotated[RotaryCommandRanges, Tag("ranges")]],
+RotaryCommand = Annotated[Union[Annotated[RotaryCommandMap, Tag("single")],
+                                Annotated[RotaryCommandRanges, Tag("named")]],
                           Discriminator(_command_form)]
 
 

@@ -150,7 +150,7 @@ def test_a_rig_file_with_one_map_per_axis_still_reads(tmp_path):
 
 @pytest.mark.parametrize("command, message", [
     ("{default: fine, ranges: {pitch: {position: [-1 rad, 1 rad], frequency: [5 kHz, 10 kHz]}}}",
-     "command.default 'fine' is not one of the ranges (pitch)"),
+     "axes.theta.command.default: 'fine' is not one of the ranges (pitch)"),
     ("{default: a b, ranges: {a b: {position: [-1 rad, 1 rad], frequency: [5 kHz, 10 kHz]}}}",
      "must be a word"),
     ("{default: pitch, ranges: {pitch: {position: [-1 m, 1 m], frequency: [5 kHz, 10 kHz]}}}",

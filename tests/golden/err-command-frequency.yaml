@@ -5,4 +5,4 @@ model: {profile: NACA0012, chord: 7.62 cm, span: 15.2 cm}
 flow: {U: 0.1 m/s}
 trial: {duration: 2 s}
 axes:
-  theta: {active: {trajectory: hold, position: 17 rev}}
+  theta: {command_range: continuous, active: {trajectory: hold, position: 17 rev}}

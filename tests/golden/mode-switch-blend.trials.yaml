@@ -9,6 +9,9 @@ rig_sha256: RIG_SHA256
 control_rate: 1000.0
 recipe_file: ''
 overrides: []
+command_ranges:
+  X: stroke
+  theta: pitch
 trials:
 - id: '0000'
   index: 0
@@ -67,6 +70,7 @@ trials:
         namespace: {}
       passive:
         mass: 9.0
+        virtual_mass: 8.2
         damping: 10.0
         stiffness: 150.0
         load: Fy
@@ -108,6 +112,7 @@ trials:
         namespace: {}
       passive:
         mass: 0.018962000000000003
+        virtual_mass: 0.018762000000000004
         damping: 0.0
         stiffness: 0.18714743865345643
         load: Mz
@@ -144,17 +149,23 @@ trials:
   usage:
     X:
       position: 0.0
+      resolution: 0.264581
     Y:
       position: 0.8
       speed: 0.0
       acceleration: 0.0
       command: 0.0
       mass: 0.088889
+      stability: 0.464821
+      resolution: 0.587967
     Z:
       position: 0.0
+      resolution: 0.224993
     theta:
-      position: 0.020833
+      position: 1.0
       speed: 0.261799
       acceleration: 0.029609
-      command: 0.005208
+      command: 0.25
       mass: 0.010547
+      stability: 0.464821
+      resolution: 0.959808

@@ -3,12 +3,15 @@ format: cps-trials
 format_version: 1
 recipe: golden-orbit-expression
 description: ''
-recipe_sha256: e4d9b2323db6010e3b5e8a53faaa28030a2a07af3129afd7b75165514f8247c0
+recipe_sha256: 6567b0e514c113c1da356505764e97165eb54fc888a96d2e43bd881b50b1870c
 rig: isu-4axis
 rig_sha256: RIG_SHA256
 control_rate: 1000.0
 recipe_file: ''
 overrides: []
+command_ranges:
+  X: stroke
+  theta: continuous
 trials:
 - id: '0000'
   index: 0
@@ -115,15 +118,19 @@ trials:
       speed: 0.15708
       acceleration: 0.197392
       command: 0.148148
+      resolution: 0.323538
     Y:
       position: 0.533333
       speed: 0.15708
       acceleration: 0.197392
       command: 0.533333
+      resolution: 0.481309
     Z:
       position: 0.0
+      resolution: 0.224993
     theta:
       position: 0.1875
       speed: 0.569813
       acceleration: 0.010257
       command: 0.1875
+      resolution: 0.725747

@@ -9,6 +9,9 @@ rig_sha256: RIG_SHA256
 control_rate: 1000.0
 recipe_file: ''
 overrides: []
+command_ranges:
+  X: stroke
+  theta: pitch
 trials:
 - id: '0000'
   index: 0
@@ -57,6 +60,7 @@ trials:
       active: null
       passive:
         mass: 3.0
+        virtual_mass: 2.2
         damping: 0.5
         stiffness: 0.0
         load: Fx
@@ -100,6 +104,7 @@ trials:
       active: null
       passive:
         mass: 0.0015507694791
+        virtual_mass: 0.0013507694790999998
         damping: 0.001
         stiffness: 0.029998743300960803
         load: Mz
@@ -121,16 +126,22 @@ trials:
     X:
       position: 0.148148
       mass: 0.266667
+      stability: 0.291323
+      resolution: 0.323538
     Y:
       position: 0.050933
       speed: 0.025202
       acceleration: 0.053205
       command: 0.050933
+      resolution: 0.315462
     Z:
       position: 0.0
+      resolution: 0.224993
     theta:
-      position: 0.010417
+      position: 0.5
       mass: 0.128968
+      stability: 0.471672
+      resolution: 0.734871
 - id: '0001'
   index: 1
   repeat: 1
@@ -178,6 +189,7 @@ trials:
       active: null
       passive:
         mass: 3.0
+        virtual_mass: 2.2
         damping: 0.5
         stiffness: 0.0
         load: Fx
@@ -221,6 +233,7 @@ trials:
       active: null
       passive:
         mass: 0.0015507694791
+        virtual_mass: 0.0013507694790999998
         damping: 0.001
         stiffness: 0.029998743300960803
         load: Mz
@@ -242,13 +255,19 @@ trials:
     X:
       position: 0.148148
       mass: 0.266667
+      stability: 0.291323
+      resolution: 0.323538
     Y:
       position: 0.050933
       speed: 0.025202
       acceleration: 0.053205
       command: 0.050933
+      resolution: 0.315462
     Z:
       position: 0.0
+      resolution: 0.224993
     theta:
-      position: 0.010417
+      position: 0.5
       mass: 0.128968
+      stability: 0.471672
+      resolution: 0.734871

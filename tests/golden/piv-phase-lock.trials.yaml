@@ -9,6 +9,9 @@ rig_sha256: RIG_SHA256
 control_rate: 1000.0
 recipe_file: ''
 overrides: []
+command_ranges:
+  X: stroke
+  theta: pitch
 trials:
 - id: '0000'
   index: 0
@@ -106,15 +109,19 @@ trials:
       speed: 0.0
       acceleration: 0.0
       command: 0.037037
+      resolution: 0.278765
     Y:
       position: 0.0
+      resolution: 0.299988
     Z:
       position: 0.08
+      resolution: 0.213154
     theta:
-      position: 0.002604
+      position: 0.125
       speed: 0.392699
       acceleration: 0.13324
-      command: 0.002604
+      command: 0.125
+      resolution: 0.585846
 - id: '0001'
   index: 1
   repeat: 0
@@ -211,15 +218,19 @@ trials:
       speed: 0.0
       acceleration: 0.0
       command: 0.037037
+      resolution: 0.278765
     Y:
       position: 0.0
+      resolution: 0.299988
     Z:
       position: 0.0
+      resolution: 0.224993
     theta:
-      position: 0.002604
+      position: 0.125
       speed: 0.392699
       acceleration: 0.13324
-      command: 0.002604
+      command: 0.125
+      resolution: 0.585846
 - id: '0002'
   index: 2
   repeat: 0
@@ -316,12 +327,16 @@ trials:
       speed: 0.0
       acceleration: 0.0
       command: 0.037037
+      resolution: 0.278765
     Y:
       position: 0.0
+      resolution: 0.299988
     Z:
       position: 0.08
+      resolution: 0.237153
     theta:
-      position: 0.002604
+      position: 0.125
       speed: 0.392699
       acceleration: 0.13324
-      command: 0.002604
+      command: 0.125
+      resolution: 0.585846

@@ -9,6 +9,9 @@ rig_sha256: RIG_SHA256
 control_rate: 1000.0
 recipe_file: ''
 overrides: []
+command_ranges:
+  X: stroke
+  theta: pitch
 trials:
 - id: '0000'
   index: 0
@@ -90,15 +93,19 @@ trials:
   usage:
     X:
       position: 0.0
+      resolution: 0.264581
     Y:
       position: 0.0
+      resolution: 0.299988
     Z:
       position: 0.0
+      resolution: 0.224993
     theta:
-      position: 0.001389
+      position: 0.066667
       speed: 0.098746
       acceleration: 0.015796
-      command: 0.001389
+      command: 0.066667
+      resolution: 0.56418
 - id: '0001'
   index: 1
   repeat: 0
@@ -179,15 +186,19 @@ trials:
   usage:
     X:
       position: 0.0
+      resolution: 0.264581
     Y:
       position: 0.0
+      resolution: 0.299988
     Z:
       position: 0.0
+      resolution: 0.224993
     theta:
-      position: 0.001736
+      position: 0.083333
       speed: 0.098927
       acceleration: 0.012683
-      command: 0.001736
+      command: 0.083333
+      resolution: 0.570329
 - id: '0002'
   index: 2
   repeat: 0
@@ -268,15 +279,19 @@ trials:
   usage:
     X:
       position: 0.0
+      resolution: 0.264581
     Y:
       position: 0.0
+      resolution: 0.299988
     Z:
       position: 0.0
+      resolution: 0.224993
     theta:
-      position: 0.001389
+      position: 0.066667
       speed: 0.131661
       acceleration: 0.028082
-      command: 0.001389
+      command: 0.066667
+      resolution: 0.56418
 - id: '0003'
   index: 3
   repeat: 0
@@ -357,12 +372,16 @@ trials:
   usage:
     X:
       position: 0.0
+      resolution: 0.264581
     Y:
       position: 0.0
+      resolution: 0.299988
     Z:
       position: 0.0
+      resolution: 0.224993
     theta:
-      position: 0.001736
+      position: 0.083333
       speed: 0.131902
       acceleration: 0.022548
-      command: 0.001736
+      command: 0.083333
+      resolution: 0.570329

@@ -9,6 +9,9 @@ rig_sha256: RIG_SHA256
 control_rate: 1000.0
 recipe_file: ''
 overrides: []
+command_ranges:
+  X: stroke
+  theta: pitch
 trials:
 - id: '0000'
   index: 0
@@ -99,18 +102,22 @@ trials:
   usage:
     X:
       position: 0.0
+      resolution: 0.264581
     Y:
       position: 0.053333
       speed: 0.015708
       acceleration: 0.019739
       command: 0.053333
+      resolution: 0.3162
     Z:
       position: 0.04
+      resolution: 0.231033
     theta:
-      position: 0.001215
+      position: 0.058333
       speed: 0.043633
       acceleration: 0.004935
-      command: 0.001215
+      command: 0.058333
+      resolution: 0.561118
 - id: '0001'
   index: 1
   repeat: 0
@@ -200,15 +207,19 @@ trials:
   usage:
     X:
       position: 0.0
+      resolution: 0.264581
     Y:
       position: 0.053333
       speed: 0.031416
       acceleration: 0.078957
       command: 0.053333
+      resolution: 0.3162
     Z:
       position: 0.04
+      resolution: 0.231033
     theta:
-      position: 0.002083
+      position: 0.1
       speed: 0.174533
       acceleration: 0.039478
-      command: 0.002083
+      command: 0.1
+      resolution: 0.576511

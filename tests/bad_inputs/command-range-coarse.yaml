@@ -1,0 +1,10 @@
+# a 15 deg pitch over the continuous range: 0.57 deg steps where pitch gives 0.06 deg
+recipe: bad-input
+rig: ../../recipes/rigs/isu-4axis.yaml
+model: {profile: NACA0012, chord: 7.62 cm, span: 15.2 cm}
+flow: {U: 0.1 m/s}
+trial: {duration: 3 s, settle: {before: 0.5 s, after: 0.5 s}}
+axes:
+  theta:
+    command_range: continuous
+    active: {trajectory: sine, amplitude: 15 deg, frequency: 1 Hz, ramp_cycles: 1}

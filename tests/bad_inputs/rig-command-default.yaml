@@ -1,0 +1,9 @@
+# rig file: theta's command.default is not one of its ranges
+recipe: bad-input
+rig: rigs/command-default.yaml
+model: {profile: NACA0012, chord: 7.62 cm, span: 15.2 cm}
+flow: {U: 0.1 m/s}
+trial: {duration: 3 s, settle: {before: 0.5 s, after: 0.5 s}}
+axes:
+  theta:
+    active: {trajectory: sine, amplitude: 5 deg, frequency: 1 Hz, ramp_cycles: 1}
