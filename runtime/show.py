@@ -109,7 +109,7 @@ def _state(info: dict) -> list[str]:
     if isinstance(stopped, dict):
         out.append(f"stopped: {stopped.get('state', '')} {stopped.get('reason', '')} "
                    f"(at {stopped.get('time', '?')})".replace("  ", " "))
-    elif not info.get("writing") and info["form"] == "linked":
+    elif not info.get("writing") and (info["form"] == "linked" or info.get("unlinked")):
         out.append("state: not finished and not running (killed or crashed?); "
                    "finish it with cps run RECIPE --resume FILE")
     return out

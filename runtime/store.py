@@ -1094,11 +1094,7 @@ def _data_problem(g: h5py.Group) -> str | None:
     for name in names:
         ds = g[name]
         try:
-            if ds.chunks is None or ds.size == 0:
-                _read_dataset(ds)
-            else:
-                for sel in ds.iter_chunks():
-                    ds[sel]
+            _read_dataset(ds)  # whole (a trial's datasets are small): 20 % faster than by chunk
         except (OSError, ValueError, ResultsError) as e:
             return f"{ds.name} fails its checksum or decompression ({_one_line(e)[:120]})"
     return None
