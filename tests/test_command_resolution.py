@@ -234,10 +234,12 @@ def test_a_daq_run_needs_the_drive_set_to_the_trials_range():
     assert check_drive_ranges(used, rig, ["X=stroke,theta=pitch"], emulated=False) == used
     with pytest.raises(InputError, match="theta's drive range is not confirmed"):
         check_drive_ranges(used, rig, ["X=stroke"], emulated=False)
-    # the emulated drives are set to what the trials use
+    # the emulated drives are set to what the trials use, unless the option is given
     assert check_drive_ranges(used, rig, None, emulated=True) == used
+    with pytest.raises(InputError, match="theta's drive range is not confirmed"):
+        check_drive_ranges(used, rig, ["X=stroke"], emulated=True)
     with pytest.raises(InputError, match="the theta drive is set to 'continuous'"):
-        check_drive_ranges(used, rig, ["theta=continuous"], emulated=True)
+        check_drive_ranges(used, rig, ["X=stroke,theta=continuous"], emulated=True)
     with pytest.raises(InputError, match="Y has one command map"):
         check_drive_ranges(used, rig, ["Y=pitch", "theta=pitch"], emulated=True)
 
@@ -249,11 +251,11 @@ def _cps(*args, cwd: Path) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize("args, first", [
-    (("--device", "Dev1", "--drive-ranges", "X=stroke"),
+    (("--device", "emulated", "--drive-ranges", "X=stroke"),
      "--drive-ranges: theta's drive range is not confirmed: the trials drive theta over its "
      "command range 'pitch' (-120..120 deg over 5-10 kHz); set the drive to it (ClearPath "
      "MSP) and pass --drive-ranges theta=pitch"),
-    (("--device", "emulated", "--drive-ranges", "theta=continuous"),
+    (("--device", "emulated", "--drive-ranges", "X=stroke,theta=continuous"),
      "--drive-ranges: the theta drive is set to 'continuous' (--drive-ranges) but the trials "
      "drive theta over 'pitch'"),
 ])

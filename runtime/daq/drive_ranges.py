@@ -7,7 +7,8 @@ turns the foil 720 deg).  The
 drive cannot be asked which range it holds, so ``cps run --backend daq`` refuses
 to start until the operator states it for every axis the rig file gives named
 ranges: ``--drive-ranges theta=pitch`` (after setting the drive).  On the emulated
-rig the drives are set to what the recipe selects unless the option says otherwise.
+rig the drives are set to what the recipe selects unless the option is given; given,
+it is checked as on the rig (a rehearsal).
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ def check_drive_ranges(selected: dict[str, str], rig: Rig, items: Optional[Itera
     for axis, wanted in selected.items():
         over = describe(rig, axis)
         if axis not in stated:
-            if emulated:
+            if emulated and not stated:   # the emulated drives take the trials' ranges
                 continue
             raise InputError(f"{axis}'s drive range is not confirmed: the trials drive {axis} "
                              f"over its command range {wanted!r} ({over}); set the drive to it "

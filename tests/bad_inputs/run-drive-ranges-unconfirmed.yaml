@@ -1,4 +1,4 @@
-# cps run --backend daq on a real device without --drive-ranges theta=pitch
+# cps run --backend daq --drive-ranges stating X only (rehearsed on the emulated rig)
 recipe: bad-input
 rig: ../../recipes/rigs/isu-4axis.yaml
 model: {profile: NACA0012, chord: 7.62 cm, span: 15.2 cm}
