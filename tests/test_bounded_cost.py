@@ -14,8 +14,8 @@
 
 from __future__ import annotations
 
+import json
 import math
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -183,14 +183,25 @@ def test_ramps_that_meet_keep_sampled_peaks_exact(kind):
 
 
 # --- real processes, peak RSS -------------------------------------------------------------------
+# Linux starts a forked child's peak RSS at its parent's (ru_maxrss survives execve), and
+# pytest grows large: cps is started by a small launcher, which measures it by os.wait4
+LAUNCHER = """\
+import json, os, subprocess, sys
+argv, err = json.loads(sys.argv[1]), sys.argv[2]
+with open(err, "wb") as fh:
+    proc = subprocess.Popen(argv, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=fh)
+    _, status, usage = os.wait4(proc.pid, 0)
+print(json.dumps([os.waitstatus_to_exitcode(status), usage.ru_maxrss * 1024]))
+"""
+
+
 def _peak_rss(argv, cwd) -> tuple[int, int, str]:
     """(exit code, peak RSS in bytes, stderr) of a real cps process, by os.wait4."""
     err = cwd / "stderr.txt"
-    with open(err, "wb") as fh:
-        proc = subprocess.Popen([CPS, *argv], cwd=cwd, stdin=subprocess.DEVNULL,
-                                stdout=subprocess.DEVNULL, stderr=fh)
-        _, status, usage = os.wait4(proc.pid, 0)
-    return os.waitstatus_to_exitcode(status), usage.ru_maxrss * 1024, err.read_text()
+    out = subprocess.run([sys.executable, "-S", "-c", LAUNCHER, json.dumps([CPS, *argv]),
+                          str(err)], cwd=cwd, capture_output=True, text=True, check=True)
+    code, rss = json.loads(out.stdout)
+    return code, rss, err.read_text()
 
 
 @pytest.fixture
