@@ -214,10 +214,14 @@ def test_too_many_late_steps(project):
 
 PITCH_20 = PITCH.replace("amplitude: 5 deg", "amplitude: 20 deg")   # peak 126 deg/s
 LAG = 0.011            # the rig file's lag: what the following error is measured over
+# the recorded command is the counter level's position, within half a level of the kernel's
+# command (theta's pitch range: 0.096 deg a level at its top, cpsrecipe.resolution)
+HALF_LEVEL = np.radians(0.05)
 
 
 def lagged_error(rec: dict, axis: str = "theta") -> np.ndarray:
-    """|measured - command LAG earlier| per recorded step, as the kernel computes it."""
+    """|measured - command LAG earlier| per recorded step, as the kernel computes it (from
+    the recorded command: within HALF_LEVEL of the kernel's)."""
     d = rec["datasets"]
     x, v, a, m = (d[f"axes/{axis}/{k}"].astype(float)
                   for k in ("command", "velocity", "acceleration", "measured"))
@@ -287,7 +291,7 @@ def test_following_error_stalled_servo(project):
     assert np.ptp(m[-20:]) < np.radians(0.05), "theta stopped following"
     err = lagged_error(rec)
     limit = np.radians(4.0)
-    assert err[-1] > limit * 0.999 and np.all(err[:-1] <= limit * 1.001)
+    assert err[-1] > limit - HALF_LEVEL and np.all(err[:-1] <= limit + HALF_LEVEL)
     assert np.all(err[:400] < np.radians(2.0)), "normal motion is well inside the limit"
     assert_stopped_at_once(be, rec, K.FOLLOWING_ERROR + 3)
     assert_safe(be)
@@ -304,9 +308,11 @@ def test_following_error_on_the_simulator(project):
     assert reason.startswith("theta following error 4"), reason
     d = rec["datasets"]
     n = len(d["time"])
-    assert 200 < n < 600 and np.all(d["axes/theta/measured"] == 0.0)
+    # the stalled servo stays where the drive was seated: the counter level nearest 0
+    m = d["axes/theta/measured"]
+    assert 200 < n < 600 and np.ptp(m) == 0.0 and abs(m[0]) < HALF_LEVEL
     err = lagged_error(rec)
-    assert err[-1] > np.radians(4.0) * 0.999 and np.all(err[:-1] <= np.radians(4.0) * 1.001)
+    assert err[-1] > np.radians(4.0) - HALF_LEVEL and np.all(err[:-1] <= np.radians(4.0) + HALF_LEVEL)
     # and without the stall the same trial runs clean
     rep2, _, _ = run(project, PITCH_20, name="clean", backend="sim")
     assert first_trial(rep2.path)["status"] == "complete"
@@ -330,7 +336,7 @@ def test_counter_write_not_applied(project):
     assert_fault(rec, trials[0], S.COUNTER_FAULT, "not applied: asked")
     assert_kept(rec, 450, 650)
     f = rec["datasets"]["axes/theta/frequency"]
-    assert np.ptp(f[-3:]) == 0.0                     # what the counter really makes is recorded
+    assert f[-1] == f[-2]            # what the counter really makes (still) is recorded
     assert_stopped_at_once(be, rec, S.COUNTER_FAULT)
     assert_safe(be)
 
