@@ -507,8 +507,13 @@ class _Compiler:
                         else float(evaluate(self.planes[p].value, {k: v[i] for k, v in self.ns.items()}))
                         for i, p in enumerate(self.plane)])
         units_dim = self.dim_for("position", axis)
+        checked = set()  # the dimension of each unit once (a range's planes share one)
         for p in self.planes:  # check units of quantity strings
             if isinstance(p.value, float) and any(ch.isalpha() for ch in p.text):
+                unit = p.text.split(None, 1)[-1]
+                if unit in checked and abs(p.value) <= units.MAX_MAGNITUDE:
+                    continue
+                checked.add(unit)
                 try:
                     units.to_si(p.text, units_dim)
                 except UnitError as exc:
