@@ -164,8 +164,13 @@ def resolution_usage(ctx: Context, use: list[dict[str, dict[str, float]]]) -> No
             continue
         lo, hi = commanded_ranges(ctx, name)
         frac = position_step(_row(cmap), np.maximum(lo, hi)) / cmap.resolution_limit
+        made: dict[tuple[int, float], dict[str, float]] = {}   # the records stay shared
         for per, f in zip(use, np.round(frac, 6).tolist()):
-            per.setdefault(name, {})["resolution"] = f
+            old = per.get(name, {})
+            key = (id(old), f)
+            if key not in made:
+                made[key] = {**old, "resolution": f}
+            per[name] = made[key]
 
 
 def range_report(rig: Rig, chosen: dict[str, str], usage: dict[str, dict[str, float]]) -> list[str]:

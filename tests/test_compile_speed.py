@@ -181,6 +181,17 @@ def reference_usage(trial: Trial) -> dict:
             per["command"] = float(np.max(np.abs(f - (f0 + f1) / 2)) / ((f1 - f0) / 2))
         if plan.lock_position is not None and not per:
             per["position"] = envelope._position_fraction(axis, plan.lock_position)
+        # the counter's level spacing at the highest position commanded (the default range:
+        # the sweep selects none): tb / N - tb / (N + 2), N = tb / f ticks, times dx/df
+        cmap = axis.command_map()
+        if cmap.resolution_limit is not None:
+            top = max([plan.start_position] + ([plan.lock_position] if plan.lock_position
+                                               is not None else [])
+                      + ([float(np.max(x))] if plan.active is not None else []))
+            (p0, p1), (f0, f1) = cmap.position, cmap.frequency
+            n = 100e6 / (f0 + (top - p0) * (f1 - f0) / (p1 - p0))
+            step = (100e6 / n - 100e6 / (n + 2)) * (p1 - p0) / (f1 - f0)
+            per["resolution"] = step / cmap.resolution_limit
         out[name] = {k: round(v, 6) for k, v in per.items()}
     return out
 
@@ -201,7 +212,7 @@ def test_a_batch_is_assessed_as_each_trial_alone():
     trials = []
 
     def keep(batch, rec, rig, rules=()):  # compile with no rules, keeping the trials
-        trials.extend(batch)
+        trials.extend(batch.trials if isinstance(batch, envelope.Context) else batch)
         return real(batch, rec, rig, ())
 
     envelope.assess = keep
