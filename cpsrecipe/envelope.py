@@ -122,7 +122,8 @@ class _Grid:
 
 
 CHUNK = 100_000     # cycles (~ lobes / 2) per chunk of trials: bounds the arrays' size
-SLICE = 1 << 20     # samples evaluated per call
+SLICE = 1 << 18     # samples evaluated per call (each of the ~30 temporaries of a sine
+                    # with ramp_phase is 2 MB: 1 << 20 made 240 MB of them at once)
 
 
 def sampled_peaks(plans: Sequence[TrajectoryPlan], timelines: Sequence[Timeline],
