@@ -12,11 +12,13 @@ active trajectory's extremes, its passive limits, where it is locked or starts.
 from __future__ import annotations
 
 import math
+import weakref
+from collections import Counter
 from typing import Iterator, Optional
 
 import numpy as np
 
-from .envelope import Context, Violation
+from .envelope import Context, Violation, _round6
 from .resolution import position_step, worst_step
 from .rig import AXES, CommandMap, Rig
 
@@ -61,9 +63,20 @@ def _row(cmap: CommandMap) -> tuple[float, float, float, float]:
     return (*cmap.position, *cmap.frequency)
 
 
+_FOUND: "weakref.WeakKeyDictionary[Context, dict]" = weakref.WeakKeyDictionary()
+
+
 def commanded_ranges(ctx: Context, name: str, active: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) of the positions each trial commands on axis ``name`` (``active=False``:
-    leaving out active trajectories, whose command frequency ``command_frequency`` checks)."""
+    leaving out active trajectories, whose command frequency ``command_frequency`` checks);
+    found once per context (the rule and the usage both ask)."""
+    found = _FOUND.setdefault(ctx, {})
+    if (name, active) not in found:
+        found[(name, active)] = _commanded_ranges(ctx, name, active)
+    return found[(name, active)]
+
+
+def _commanded_ranges(ctx: Context, name: str, active: bool) -> tuple[np.ndarray, np.ndarray]:
     n = len(ctx.trials)
     start = np.array(ctx.column(name, "start_position"), dtype=float)
     if not active:  # an active start is the trajectory's first sample
@@ -164,12 +177,21 @@ def resolution_usage(ctx: Context, use: list[dict[str, dict[str, float]]]) -> No
             continue
         lo, hi = commanded_ranges(ctx, name)
         frac = position_step(_row(cmap), np.maximum(lo, hi)) / cmap.resolution_limit
-        made: dict[tuple[int, float], dict[str, float]] = {}   # the records stay shared
-        for per, f in zip(use, np.round(frac, 6).tolist()):
-            old = per.get(name, {})
+        olds = [per.get(name) for per in use]
+        shared = {k for k, c in Counter(map(id, olds)).items() if c > 1}
+        fracs = _round6(frac)
+        if not shared and None not in olds:      # a record per trial: fill them in
+            for old, f in zip(olds, fracs):
+                old["resolution"] = f
+            continue
+        made: dict[tuple[int, float], dict[str, float]] = {}   # a shared record stays shared
+        for per, old, f in zip(use, olds, fracs):
+            if old is not None and id(old) not in shared:
+                old["resolution"] = f
+                continue
             key = (id(old), f)
             if key not in made:
-                made[key] = {**old, "resolution": f}
+                made[key] = {**(old or {}), "resolution": f}
             per[name] = made[key]
 
 
