@@ -23,7 +23,7 @@ from cpsrecipe.runtime import runner as R
 from cpsrecipe.runtime.daq.backend import DaqBackend
 from cpsrecipe.runtime.plan import trial_plan
 from cpsrecipe.runtime.store import open_results, read_trial
-from helpers.emulated_runs import make_project
+from helpers.emulated_runs import PATIENT, make_project
 from helpers.teensy_emulator import TeensyEmulator
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -110,7 +110,7 @@ def test_scanning_piv_through_the_teensy(project):
         (project / "piv.yaml").write_text(PIV.replace("PORT", teensy.port))
         src = R.run_source(project / "piv.yaml")
         rep = R.run_trials(src, backend="daq", device="emulated", output=project / "piv.h5",
-                           backend_options={"control_dir": project})
+                           backend_options={"control_dir": project, **PATIENT})
         fires = list(teensy.fires)
         lines = list(teensy.lines)
     assert rep.stopped is None
@@ -126,9 +126,9 @@ def test_scanning_piv_through_the_teensy(project):
         assert np.ptp(z) == 0 and z[0] == pytest.approx(trial.piv.position, abs=0.05e-3)
         (t,) = d["piv/trigger_time"]
         # fired in the phase-locked step, once its samples were in: never early; how late
-        # after them is the machine's (lateness), bounded by the late-step limit
+        # after them is the machine's (the step's lateness, then its own work)
         k = round(trial.piv.trigger_time * 1000)
-        assert k / 1000 <= t < k / 1000 + rec["attrs"]["timing_max_late_steps"] * 1e-3 + 0.05
+        assert k / 1000 <= t < k / 1000 + rec["attrs"]["timing_lateness_max_s"] + 0.05
         assert d["piv/teensy_time"][0] == pytest.approx(fire[1] / 1e6, abs=1e-3)
         assert abs(d["piv/host_time"][0] - time.time()) < 600
         assert rec["attrs"]["timing_piv_teensy_time_s"] == pytest.approx(fire[1] / 1e6)

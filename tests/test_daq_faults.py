@@ -192,7 +192,8 @@ def test_trigger_not_acknowledged(project):
 
 
 def test_loop_stall_stops_the_outputs(project):
-    rep, be, trials = run(project, PITCH, faults={"stall": {"at": 0.5, "for": 0.2}})
+    rep, be, trials = run(project, PITCH, stall_timeout=0.05,
+                          faults={"stall": {"at": 0.5, "for": 0.2}})
     rec = first_trial(rep.path)
     assert_fault(rec, trials[0], S.LOOP_STALL, "no control step")
     assert_kept(rec, 350, 650)

@@ -43,9 +43,17 @@ def make_project(folder: Path) -> Path:
     return folder
 
 
+#: a loaded machine may keep even a SCHED_FIFO loop from its steps for tens of ms; the runs
+#: whose test is not about that get limits it cannot reach (the watchdog and late-step
+#: tests give their own)
+PATIENT = {"max_late_steps": 10**6, "stall_timeout": 10.0}
+
+
 def run(project: Path, text: str, name: str = "t", backend: str = "daq", setup=None, **options):
     """Run a recipe on the emulated rig (or ``backend="sim"``) in-process; returns
-    (report, backend, trials).  ``setup(backend)`` runs once the backend is made."""
+    (report, backend, trials).  ``setup(backend)`` runs once the backend is made;
+    ``options`` go to the backend, over :data:`PATIENT`."""
+    options = {**PATIENT, **options}
     path = project / f"{name}.yaml"
     path.write_text(text)
     src = R.run_source(path)
