@@ -244,9 +244,14 @@ def unusable_values(data: Any, source: SourceMap) -> None:
     """Refuse YAML's .nan and .inf anywhere (and --set values): no field means them;
     and text no file can hold (a NUL, a lone surrogate), in values and in keys."""
     found, stack = [], [(data, ())]
+    checked: set[int] = set()  # an aliased string is one object: read its text once
     while stack:
         node, path = stack.pop()
-        problem = _text_problem(node) if isinstance(node, str) else None
+        problem = None
+        if isinstance(node, str) and id(node) not in checked:
+            problem = _text_problem(node)
+            if problem is None:
+                checked.add(id(node))
         if isinstance(node, float) and not math.isfinite(node):
             found.append(InputError(f"{node!r} is not a finite number", key=join_path(path),
                                     location=source.locate(path)))
