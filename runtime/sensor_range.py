@@ -101,14 +101,15 @@ class ChannelPeaks:
         seg = out.segment
         if seg.steps == 0 or "load" not in seg.data:
             return []
-        load = np.asarray(seg.data["load"], dtype=float)
-        load = load + rest_load(self.rig, float(seg.data["measured"][0, 3]))
-        peak_k = np.argmax(np.abs(load), axis=0)
+        load = seg.data["load"]   # (n, 6) float32 as recorded
+        rest = rest_load(self.rig, float(seg.data["measured"][0, 3]))
         rate = float(self.rig.control_rate)
         texts = []
         for c, name in enumerate(LOAD_CHANNELS):
-            k = int(peak_k[c])
-            value = load[k, c]
+            # a channel at a time: a long trial's whole (n, 6) in float64 is 30 MB a copy
+            channel = load[:, c].astype(float) + rest[c]
+            k = int(np.argmax(np.abs(channel)))
+            value = float(channel[k])
             use = abs(value) / self.rated[c]
             if use > self.use[c]:
                 self.use[c], self.at[c] = use, (out.trial.id, k / rate)
