@@ -165,7 +165,10 @@ def test_read_only_results_folder(project: Path, tmp_path, tmpfs):
     proc = cps("run", "disk.yaml", "-o", run, "--trials", "0", cwd=project)
     assert proc.returncode == 2, proc.stderr[-3000:]
     line = one_error_line(proc, str(run))
-    assert line.startswith(f"{run}: -o: cannot create the results file"), line
+    # refused before anything starts (cpsrecipe/outputs.py), or by the store if the
+    # folder's mode does not show it (a read-only mount seen only when writing)
+    assert line.startswith((f"{run}: -o: output folder is read-only",
+                            f"{run}: -o: cannot create the results file")), line
     assert not run.exists()
 
 
