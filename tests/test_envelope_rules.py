@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 
-from cpsrecipe import envelope
+from cpsrecipe import command_ranges, envelope
 from cpsrecipe.compiler import compile_recipe
 from cpsrecipe.errors import InputErrors
 from cpsrecipe.loading import load_rig, validate
@@ -91,6 +91,12 @@ def compile_dict(data: dict):
     return compile_recipe(validated(data), RIG)
 
 
+def driven_rig(rec: Recipe):
+    """The rig as the compiler hands it to the rules: each axis's selected command range
+    (``axes.<axis>.command_range``, else the rig file's default) as its command map."""
+    return RIG.driven(command_ranges.selected_ranges(rec, RIG)[0])
+
+
 def errors_of(data: dict) -> list[tuple[str, str]]:
     with pytest.raises(InputErrors) as info:
         compile_dict(data)
@@ -148,13 +154,16 @@ CASES = {
              ("axes.X.active", T0 + "X stops with a velocity step of 0.1793 m/s (179.3 m/s^2 "
                                "within one control step, limit 10 m/s^2)" + STEP
                                + " at t=5.000 s")])]),
+    # theta's continuous range, -16..16 rev over 1-6 kHz: f = 1 kHz + (x + 16 rev) 5 kHz / 32 rev
+    # (-15 rev: 1.156 kHz; 17 rev: 6.156 kHz; -16.5 rev: 0.9219 kHz).  (Near its top, 15 rev,
+    # the range's counter step 1.57 deg is above its 1 deg resolution limit.)
     "command_frequency": (
-        recipe({"theta": hold("15 rev")}),
-        [(recipe({"theta": hold("17 rev")}), [
-            ("axes.theta.active", T0 + "theta command frequency 10.16 kHz is outside 5-10 kHz "
+        recipe({"theta": {**hold("-15 rev"), "command_range": "continuous"}}),
+        [(recipe({"theta": {**hold("17 rev"), "command_range": "continuous"}}), [
+            ("axes.theta.active", T0 + "theta command frequency 6.156 kHz is outside 1-6 kHz "
                                   "at t=0.000 s")]),
-         (recipe({"theta": hold("-16.5 rev")}), [
-             ("axes.theta.active", T0 + "theta command frequency 4.922 kHz is outside 5-10 kHz "
+         (recipe({"theta": {**hold("-16.5 rev"), "command_range": "continuous"}}), [
+             ("axes.theta.active", T0 + "theta command frequency 0.9219 kHz is outside 1-6 kHz "
                                    "at t=0.000 s")])]),
     "locked_positions": (
         recipe({"Y": {"locked": {"at": "30 cm"}}, "Z": {"locked": {"at": "-25 cm"}}}),
@@ -224,8 +233,8 @@ CASES = {
                                                     "kg m^2")])]),
     "passive_limits": (
         recipe({"Z": {"passive": {"mass": "2 kg", "limits": ["-0.25 m", "0.25 m"]}},
-                "theta": {"passive": {"inertia": "0.006 kg m^2",
-                                      "limits": ["-16 rev", "16 rev"]}}}),
+                "theta": {"passive": {"inertia": "0.006 kg m^2",   # pitch's -120..120 deg
+                                      "limits": ["-120 deg", "120 deg"]}}}),
         [(recipe({"Z": {"passive": {"mass": "2 kg", "limits": ["-0.3 m", "0.2 m"]}}}), [
             ("axes.Z.passive.limits", T0 + "Z passive limits [-0.3 m, 0.2 m] are outside the "
                                       "travel [-0.25 m, 0.25 m]")]),
@@ -235,9 +244,14 @@ CASES = {
          (recipe({"X": {"passive": {"mass": "2 kg", "limits": ["0.1 m", "0.2 m"]}}}), [
              ("axes.X.passive.limits", T0 + "X starts at 0 m, outside its passive limits")]),
          (recipe({"theta": {"passive": {"inertia": "0.006 kg m^2",
-                                        "limits": ["-17 rev", "1 rev"]}}}), [
+                                        "limits": ["-17 rev", "1 rev"]},
+                            "command_range": "continuous"}}), [
              ("axes.theta.passive.limits", T0 + "theta passive limits [-6120 deg, 360 deg] "
-                                           "are outside the travel [-5760 deg, 5760 deg]")])]),
+                                           "are outside the travel [-5760 deg, 5760 deg]"),
+             # (the compiler's resolution rule: a continuous axis's positions in its range)
+             ("axes.theta.command_range", T0 + "theta is commanded over [-6120, 360] deg, "
+                                          "outside its command range continuous (-5760..5760 "
+                                          "deg over 1-6 kHz)")])]),
     "passive_load_channel": (
         recipe({"X": {"passive": {"mass": "1 kg", "load": "Fy"}},
                 "theta": {"passive": {"inertia": "0.001 kg m^2", "load": "Mx"}}}),
@@ -336,16 +350,19 @@ def test_rule_passes(name):
     trials = compile_dict(data)
     assert trials.trials
     rec, rule = validated(data), _rule(name)
+    rig = driven_rig(rec)
     for trial in trials.trials:
-        assert list(rule(envelope.Context(trial, rec, RIG))) == []
+        assert list(rule(envelope.Context(trial, rec, rig))) == []
 
 
-def _with_rules(monkeypatch, rules):
-    real_assess = envelope.assess
-    # (the compiler passes its own table, RULES and its resolution rule: replaced whole)
-    monkeypatch.setattr(envelope, "assess",
-                        lambda trial, rec, rig, rules=None: real_assess(trial, rec, rig, rules_))
-    rules_ = rules
+_ASSESS = envelope.assess   # (captured once: a second patch must not wrap the first)
+
+
+def _with_rules(monkeypatch, keep):
+    """The compiler assesses with the rules of its table (RULES and its resolution
+    rule) for which ``keep(rule)`` holds."""
+    monkeypatch.setattr(envelope, "assess", lambda trial, rec, rig, rules=envelope.RULES:
+                        _ASSESS(trial, rec, rig, tuple(r for r in rules if keep(r))))
 
 
 @pytest.mark.parametrize("name,case", FAILING, ids=[f"{n}-{i}" for n, i in FAILING])
@@ -355,19 +372,20 @@ def test_rule_fails(name, case, monkeypatch):
 
     # only envelope rules reject it: with none, it compiles; the rule alone finds its part
     rule = _rule(name)
-    _with_rules(monkeypatch, ())
+    _with_rules(monkeypatch, lambda r: False)
     trials = compile_dict(data)
     rec = validated(data)
+    rig = driven_rig(rec)
     found = []
     for trial in trials.trials:
-        for v in rule(envelope.Context(trial, rec, RIG)):
+        for v in rule(envelope.Context(trial, rec, rig)):
             at = f" at t={v.time:.3f} s" if v.time is not None else ""
             who = f"trial {trial.id}" + (f" ({trial.label})" if trial.label else "")
             found.append((v.path, f"{who}: {v.text}{at}"))
     assert found and set(found) <= set(expected)
 
     # and without this rule, exactly the other rules' messages remain
-    _with_rules(monkeypatch, tuple(r for r in envelope.RULES if r is not rule))
+    _with_rules(monkeypatch, lambda r: r is not rule)
     rest = [e for e in expected if e not in found]
     if rest:
         assert errors_of(data) == rest
