@@ -294,9 +294,7 @@ def _latched_estops(*folders: Path) -> None:
 
 def _run(source, backend, device, trials, set_, output, seed, resume, workers, scheduler, log,
          pool, rerun_broken=False, drive_ranges=None) -> None:
-    from .runtime.process import settle_for_run
-    from .runtime.progress import run_with_progress
-    from .runtime.runner import check_run, run_source
+    from .runtime.source import run_source
 
     if resume is not None:
         backend, device = _resumed_backend(resume, backend, device)
@@ -309,10 +307,18 @@ def _run(source, backend, device, trials, set_, output, seed, resume, workers, s
             raise InputError(f"trial {unknown[0]} does not exist (the list has "
                              f"{len(src.trials.trials)} trials, 0-{len(src.trials.trials) - 1})",
                              key="--trials")
-    options = {}
-    control_dir = (output or resume or Path("results") / "x").parent
     if backend == "daq":  # the real rig (NI device, default from the wiring) or the emulated rig
         device = device or src.rig.wiring.device
+    if backend == "daq" and device == "emulated":  # no NI driver to check first: refuse a
+        from .runtime.daq.drive_ranges import check_drive_ranges  # bad input before numba
+
+        check_drive_ranges(src.trials.command_ranges, src.rig, drive_ranges, emulated=True)
+    from .runtime.process import settle_for_run
+    from .runtime.progress import run_with_progress
+    from .runtime.runner import check_run
+
+    options = {}
+    control_dir = (output or resume or Path("results") / "x").parent
     run_options = dict(backend=backend, device=device or backend, seed=seed, output=output,
                        resume=resume, select=selection, workers=workers, scheduler=scheduler,
                        log=log, rerun_broken=rerun_broken)

@@ -19,8 +19,8 @@ import numpy as np
 
 from .. import __version__
 from ..rig import AXES, LOAD_CHANNELS, Rig
-from ..trials import TrialList
 from .backend import make_backend
+from .source import RunSource, is_trial_list, run_source  # noqa: F401 (re-exported)
 from .store import (STORE_DTYPE, PlacedPart, ResultsError, RunState, RunWriter, TrialPart,
                     TrialRecord)
 from .supervisor import Run, RunStopped, State, TrialOutcome, supervise
@@ -28,21 +28,6 @@ from .supervisor import Run, RunStopped, State, TrialOutcome, supervise
 
 class SaveFailed(Exception):
     """A trial could not be written (disk full, read-only folder): the run stops."""
-
-
-@dataclass
-class RunSource:
-    """What a run is made from: the compiled trials and the texts they came from.
-    ``envelope_checked``: the trials passed the envelope against ``rig`` already (the
-    compiler's check); otherwise the runner checks them before any reaches a backend."""
-
-    trials: TrialList
-    recipe_text: str
-    rig_text: str
-    rig: Rig
-    rig_dir: Path
-    envelope_checked: bool = False
-    origin: str = "<trials>"
 
 
 @dataclass
@@ -55,67 +40,6 @@ class RunReport:
     simulated_seconds: float = 0.0
     wall_seconds: float = 0.0
     discarded: bool = False   # failed before its first trial: nothing kept
-
-
-def is_trial_list(path: Path) -> bool:
-    return path.name.endswith((".trials.yaml", ".trials.yml", ".trials.json"))
-
-
-def run_source(path: Path, overrides=()) -> RunSource:
-    """A recipe (compiled now: the compiler checks the envelope) or a compiled trial list,
-    compared with a fresh compile of its recipe with its overrides: a hand-edited list is
-    refused, naming the trial, axis and limit an edited trial breaks (the envelope
-    rules against the rig that will run it), else what differs."""
-    from ..compiler import compile_recipe
-    from ..errors import InputError, Location
-    from ..loading import compile_file, load, read_text
-    from ..yamlsource import parse_yaml
-    from .integrity import check_envelope, trial_changes, trial_differences
-
-    if not is_trial_list(path):
-        loaded, trials = compile_file(path, overrides)  # each axis over its command range:
-        return RunSource(trials, loaded.recipe_text, loaded.rig_text,
-                         loaded.rig.driven(trials.command_ranges),
-                         loaded.rig_path.parent, envelope_checked=True, origin=str(path))
-    if overrides:
-        raise InputError("--set applies to recipes; recompile the trial list instead", key="--set")
-    data, source = parse_yaml(read_text(path, "trial list"), file=str(path))
-    try:
-        trials = TrialList.model_validate(data)
-    except Exception as exc:  # pydantic ValidationError
-        raise InputError(f"not a valid cps trial list: {str(exc).splitlines()[0]}",
-                         location=Location(str(path), 1, 1)) from None
-    recipe_path = path.parent / trials.recipe_file
-    if not trials.recipe_file or not recipe_path.is_file():
-        raise InputError(f"the recipe this trial list was compiled from ({trials.recipe_file!r}) "
-                         "is not there; the results file must carry the recipe text",
-                         key="recipe_file", location=source.locate(("recipe_file",)))
-    where = source.locate(("recipe_sha256",))
-    loaded = load(recipe_path, trials.overrides)
-    if loaded.recipe_sha256 != trials.recipe_sha256 or loaded.rig_sha256 != trials.rig_sha256:
-        raise InputError(f"{recipe_path} or its rig changed since this trial list was compiled; "
-                         "recompile it", key="recipe_sha256", location=where)
-    fresh = compile_recipe(loaded.recipe, loaded.rig, recipe_sha256=loaded.recipe_sha256,
-                           rig_sha256=loaded.rig_sha256)
-
-    if trials.command_ranges != fresh.command_ranges:
-        raise InputError(f"the trial list's command_ranges {trials.command_ranges} differ from a "
-                         f"fresh compile of {recipe_path} ({fresh.command_ranges}); recompile it",
-                         key="command_ranges", location=source.locate(("command_ranges",)))
-    rig = loaded.rig.driven(trials.command_ranges)  # each axis over its command range
-    listed = [t.model_dump(mode="json") for t in trials.trials]
-    compiled = [t.model_dump(mode="json") for t in fresh.trials]
-    diff = trial_differences(listed, compiled)
-    if diff is not None:  # the compile passed the envelope; an edited trial may not have
-        edited = [i for i, a in enumerate(listed)
-                  if i >= len(compiled) or trial_changes(a, compiled[i])]
-        check_envelope([trials.trials[i] for i in edited], rig, str(path), source.locate,
-                       positions=edited)
-        raise InputError(f"the trials differ from a fresh compile of {recipe_path} with its "
-                         f"overrides ({diff}); a trial list is not edited by hand: change "
-                         "the recipe and recompile", key="trials", location=source.locate(("trials",)))
-    return RunSource(trials, loaded.recipe_text, loaded.rig_text, rig,
-                     loaded.rig_path.parent, envelope_checked=True, origin=str(path))
 
 
 def default_path(results_dir: Path, recipe: str, now: Optional[datetime] = None) -> Path:
