@@ -220,12 +220,19 @@ LAG = 0.011            # the rig file's lag: what the following error is measure
 HALF_LEVEL = np.radians(0.05)
 
 
-def lagged_error(rec: dict, axis: str = "theta") -> np.ndarray:
+def lagged_error(rec: dict, axis: str = "theta", unwritten_dt: float | None = None) -> np.ndarray:
     """|measured - command LAG earlier| per recorded step, as the kernel computes it (from
-    the recorded command: within HALF_LEVEL of the kernel's)."""
+    the recorded command, the counter level: within HALF_LEVEL of the kernel's).
+    ``unwritten_dt``: the record's last step faulted on the rig (dt apart from the one
+    before) and its command was never written, so its recorded command is the previous
+    step's level; the kernel's command there is that level plus the motion over one step,
+    dt (v[-2] + v[-1]) / 2 (trapezoid: the prescribed v is the trajectory's own derivative,
+    off by dt^3 |jerk| / 12, ~1e-8 rad here), so it too is within HALF_LEVEL."""
     d = rec["datasets"]
     x, v, a, m = (d[f"axes/{axis}/{k}"].astype(float)
                   for k in ("command", "velocity", "acceleration", "measured"))
+    if unwritten_dt is not None:
+        x[-1] = x[-2] + 0.5 * unwritten_dt * (v[-2] + v[-1])
     return np.abs(m - (x - LAG * v + 0.5 * LAG * LAG * a))
 
 
@@ -290,7 +297,9 @@ def test_following_error_stalled_servo(project):
     assert_kept(rec, 480, 700)                      # 0.5 s, then the error grows past 4 deg
     m = rec["datasets"]["axes/theta/measured"]
     assert np.ptp(m[-20:]) < np.radians(0.05), "theta stopped following"
-    err = lagged_error(rec)
+    f = rec["datasets"]["axes/theta/frequency"]
+    assert f[-1] == f[-2], "the faulting step's command is recorded as the previous level"
+    err = lagged_error(rec, unwritten_dt=be.rig.dt)
     limit = np.radians(4.0)
     assert err[-1] > limit - HALF_LEVEL and np.all(err[:-1] <= limit + HALF_LEVEL)
     assert np.all(err[:400] < np.radians(2.0)), "normal motion is well inside the limit"
