@@ -12,6 +12,10 @@ the longest trial of the shipped recipes (144 s).  Streaming a trial's samples t
 the file while it runs would lift this bound; until then it is a limit, as
 ``limits.max_trial_duration`` is.
 
+The first run after an install also holds numba's compiler while it compiles the
+simulator (about 70 MB more, once; cached afterwards): the budget is for a run
+with that cache in place.
+
 Frequencies are bounded by the control rate (below its Nyquist frequency, at
 least two steps a cycle), so a trial of at most that many steps also has a
 bounded number of cycles (each a few lobes in the envelope checks, and a mode
