@@ -7,7 +7,7 @@ once a run's simulator is loaded); the rest is what one trial holds while it
 runs: its step plan (the kernel's per-step arrays) and its recorded samples,
 which the results file takes whole.  So one trial may hold at most
 ``TRIAL_BUDGET`` bytes of them, and the compiler refuses a longer trial (exit 2)
-with the longest duration that fits -- about 10 minutes at 1 kHz, four times
+with the longest duration that fits -- about 8 minutes at 1 kHz, three times
 the longest trial of the shipped recipes (144 s).  Streaming a trial's samples to
 the file while it runs would lift this bound; until then it is a limit, as
 ``limits.max_trial_duration`` is.
@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 
 MEMORY_BUDGET = 500_000_000     # bytes: the peak RSS of any cps command on accepted input
-TRIAL_BUDGET = 250_000_000      # bytes: one trial's step plan and recorded samples
+TRIAL_BUDGET = 200_000_000      # bytes: one trial's step plan and recorded samples
 
 AXES = 4
 LOAD_CHANNELS = 6

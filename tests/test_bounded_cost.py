@@ -126,7 +126,7 @@ def test_the_longest_trial_that_fits_passes_and_one_second_more_is_refused():
     longest = budget.max_seconds(RATE, RIG.ft_sensor.rate)
     per = budget.bytes_per_step(RATE, RIG.ft_sensor.rate)
     assert (longest * RATE + 1) * per <= budget.TRIAL_BUDGET < ((longest + 1) * RATE + 1) * per
-    assert longest == 612  # 408 bytes a step at 1 kHz with a 4 kHz sensor
+    assert longest == 490  # 408 bytes a step at 1 kHz with a 4 kHz sensor, 200 MB
     slow = {"trajectory": "sine", "amplitude": "5 deg", "frequency": "0.05 Hz", "ramp_cycles": 1}
     ok = recipe(trial={"duration": f"{longest - 1} s", "settle": {"before": "0.5 s",
                                                                   "after": "0.5 s"}})
@@ -136,7 +136,7 @@ def test_the_longest_trial_that_fits_passes_and_one_second_more_is_refused():
     data["axes"]["theta"]["active"] = slow
     line = first_error(data)
     assert "trial.duration: trial 0000: a 14400 s trial is 14,400,001 control steps" in line
-    assert "5,875 MB" in line and "longest trial that fits is 612 s" in line
+    assert "5,875 MB" in line and "longest trial that fits is 490 s" in line
 
 
 # --- exact and sliced evaluation --------------------------------------------------------------
@@ -261,7 +261,7 @@ def test_the_longest_trial_preflights_within_the_budget(project):
     (project / "long.yaml").write_text(LONG.format(duration=longest, active=active))
     code, rss, err = _peak_rss(["check", "--preflight", "long.yaml"], project)
     assert code == 0, err
-    assert rss < CEILING, rss  # measured 452 MB (a 4 h trial: 4.6 GB)
+    assert rss < CEILING, rss  # measured 464 MB installed (a 4 h trial: 4.6 GB)
 
 
 def test_forty_where_names_on_the_longest_trial_stay_small(project):
