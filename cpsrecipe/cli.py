@@ -327,11 +327,12 @@ def _run(source, backend, device, trials, set_, output, seed, resume, workers, s
         from .runtime.daq.backend import preflight
 
         _latched_estops(Path("results"), control_dir)
-        from .runtime.daq.drive_ranges import check_drive_ranges
-
         preflight(src.rig, device, control_dir)  # no results file before the rig can run
-        check_drive_ranges(src.trials.command_ranges, src.rig, drive_ranges,
-                           emulated=device == "emulated")
+        if device != "emulated":  # the emulated rig's were checked before numba, above
+            from .runtime.daq.drive_ranges import check_drive_ranges
+
+            check_drive_ranges(src.trials.command_ranges, src.rig, drive_ranges,
+                               emulated=False)
         options = {"backend_options": {"control_dir": control_dir, "report": _err}}
     settle_for_run()
     report = run_with_progress(src, pool=pool, opening=opening, **run_options, **options)
