@@ -255,7 +255,8 @@ class EmulatedRig:
                                     span=float(trial.model["span"]),
                                     pivot=float(trial.model["pivot"]), nu=float(trial.flow["nu"]),
                                     depth=self.rig.sensor_mount.pressure_depth(
-                                        float(trial.model["span"])))
+                                        float(trial.model["span"])),
+                                    profile=str(trial.model["profile"]), hydro=trial.hydro)
             self.hydro = HYDRO_IDS[trial.hydro]
             kinematics(self.ps, self.kin)
             hydro_init(self.hydro, self.hs, self.hp, self.kin)

@@ -138,6 +138,8 @@ def make_params(
     cd90: float = 2.0,
     nu: float = 1.0e-6,
     depth: float = 0.0,
+    profile: str | None = None,
+    hydro: str | None = None,
 ) -> np.ndarray:
     """Build the float64 parameter vector (indices ``P_*``).
 
@@ -148,6 +150,9 @@ def make_params(
     normal-force coefficient at 90 deg, ``nu`` kinematic viscosity [m^2/s]
     (stored for Reynolds-number bookkeeping; no model uses it yet), ``depth``
     of the centre of pressure below the F/T sensor [m] (the lever arm of Mx, My).
+    With a ``profile`` that has a published polar (runtime/sim/polars.py) the vector goes on
+    with that polar at Re = U c / nu (what ``dynamic_stall`` reads); ``hydro="dynamic_stall"``
+    with a profile that has none is a ``ValueError`` naming the profiles that have one.
     """
     values = {"U": U, "rho": rho, "chord": chord, "span": span, "pivot": pivot,
               "cd0": cd0, "cd90": cd90, "nu": nu, "depth": depth}
@@ -171,7 +176,19 @@ def make_params(
     out[P_U], out[P_RHO], out[P_CHORD], out[P_SPAN] = U, rho, chord, span
     out[P_PIVOT], out[P_CD0], out[P_CD90], out[P_NU] = pivot, cd0, cd90, nu
     out[P_DEPTH] = depth
-    return out
+    if profile is None and hydro != "dynamic_stall":
+        return out
+    from . import polars   # only a trial with a profile reads the tables
+    if not polars.has_polar(profile or ""):
+        if hydro == "dynamic_stall":
+            raise ValueError("make_params: hydro dynamic_stall needs a polar: no published "
+                             f"polar for profile "
+                             f"{profile!r} (tables: {', '.join(sorted(polars.PROFILE_FILES))}); "
+                             "choose simulation.hydro: flat_plate or theodorsen")
+        return out
+    polar = polars.load_polar(profile, round(U * chord / nu, 0))
+    aspect = polars.ROOT_REFLECTION * span / chord
+    return np.concatenate([out, polars.polar_block(polar, aspect)])
 
 
 def make_kin(x=0.0, y=0.0, theta=0.0, xd=0.0, yd=0.0, thetad=0.0,

@@ -3,8 +3,8 @@
 It calls the same :func:`controller_step` the daq backend calls once per
 hardware-paced step; here the whole segment runs inside numba.  The flow
 model is chosen by id (:data:`HYDRO_IDS`) so the loop can be cached on disk;
-adding a model means adding it to ``hydro.MODELS`` and one branch in
-:func:`hydro_step`.
+adding a model means adding it to :data:`MODELS` (``hydro.MODELS`` holds the models of
+hydro.py; ``dynamic_stall`` is its own module) and one branch in :func:`hydro_step`.
 """
 
 from __future__ import annotations
@@ -13,12 +13,18 @@ import numpy as np
 from numba import njit
 
 from .. import kernel as K
+from . import dynamic_stall as DS
 from . import hydro as H
 from .plant import (X_ACC, X_POS, X_VEL, drive_command, drive_input, encoder_reading, noise_rows,
                     sensor_load, sensor_volts, servo_step)
 
-HYDRO_IDS = {"theodorsen": 0, "flat_plate": 1, "none": 2}
-HYDRO_STATES = max(H.MODELS[name].n_states for name in HYDRO_IDS)
+MODELS: dict[str, H.HydroModel] = {**H.MODELS, "dynamic_stall": H.HydroModel(
+    "dynamic_stall", DS.DS_N_STATES, DS.dynamic_stall_init, DS.dynamic_stall_step,
+    "Hansen-Gaunaa-Madsen indicial dynamic stall (Risø-R-1354) on the profile's published "
+    "360-deg polar (Sheldahl & Klimas 1981), Theodorsen's added mass, finite span; "
+    "profiles with a polar only (docs/flow-model.md)")}
+HYDRO_IDS = {"theodorsen": 0, "flat_plate": 1, "none": 2, "dynamic_stall": 3}
+HYDRO_STATES = max(MODELS[name].n_states for name in HYDRO_IDS)
 THETA = 3
 
 
@@ -28,6 +34,8 @@ def hydro_init(model, hs, hp, kin):
         H.theodorsen_init(hs, hp, kin)
     elif model == 1:
         H.flat_plate_init(hs, hp, kin)
+    elif model == 3:
+        DS.dynamic_stall_init(hs, hp, kin)
     else:
         H.none_init(hs, hp, kin)
 
@@ -38,6 +46,8 @@ def hydro_step(model, hs, hp, kin, dt, out6):
         H.theodorsen_step(hs, hp, kin, dt, out6)
     elif model == 1:
         H.flat_plate_step(hs, hp, kin, dt, out6)
+    elif model == 3:
+        DS.dynamic_stall_step(hs, hp, kin, dt, out6)
     else:
         H.none_step(hs, hp, kin, dt, out6)
 

@@ -1,0 +1,207 @@
+"""``dynamic_stall``: unsteady attached and separated flow on a section with a published polar.
+
+The Hansen-Gaunaa-Madsen (HGM) indicial model (Hansen, Gaunaa & Madsen 2004, Risø-R-1354; HAWC2;
+OpenFAST AeroDyn UnsteadyAero ``UAMod = 4``) on the static polar of :mod:`polars`, with the
+non-circulatory (added-mass) loads, the kinematics and the load transfer of :mod:`hydro`.
+docs/flow-model.md gives the equations, the constants' sources and the validation.
+
+Per step, with the relative flow at the pivot in body axes ``(u_t, u_n)`` (it includes the
+gantry's X/Y motion) and at the 3/4 chord ``u_n34 = u_n + thetad (3/4 - p) c``::
+
+    V = |(u_t, u_n34)|,  alpha_34 = atan2(u_n34, u_t),  T_u = c / (2 V)
+    dx_i/dt = (b_i / T_u) (A_i alpha_34 - x_i)                 (i = 1, 2; Jones' A_i, b_i)
+    alpha_E = (1 - A1 - A2) alpha_34 + x1 + x2                (Wagner-lagged angle)
+    C_lp    = kappa C_la (alpha_E - alpha0) + pi T_u thetad   (attached lift)
+    dx3/dt  = (C_lp - x3) / (tau_p T_u)                       (pressure lag)
+    dx4/dt  = (f_st(x3 / (kappa C_la) + alpha0) - x4) / (tau_f T_u)   (boundary-layer lag)
+    C_l     = x4 kappa C_la (alpha_E - alpha0) + (1 - x4) C_l,fs(alpha_E)
+    C_d     = C_d(alpha_E) + (alpha_34 - alpha_E) C_l + (C_d(alpha_E) - C_d0) dC_d''
+              + C_l T_u thetad + C_l^2 / (pi A)              (+ induced drag, finite span)
+    dC_d''  = (sqrt f_st(alpha_E) - sqrt x4) / 2 - (f_st(alpha_E) - x4) / 4
+
+``C_l`` and ``C_d`` act normal and along the relative flow at ``alpha_34``, at a centre of
+pressure that moves from the quarter chord (attached) to the flat plate's (hydro.flat_plate_xcp)
+with the separated share ``1 - x4``; the added mass is hydro's (Theodorsen's), so HGM's own
+``pi T_u thetad`` lift and ``-pi/2 T_u thetad`` moment are not added twice.  ``kappa`` is
+Helmbold's finite-span lift-slope ratio (polars.helmbold).
+
+State (``DS_N_STATES``): the lag states as angles ``y_i = x_i / A_i``, the previous alpha_34,
+x3 and its previous input, x4 and its previous input, and alpha_E (diagnostic).
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from . import hydro as H
+from .polars import (DS_A0, DS_AR, DS_CD0, DS_CLA, DS_KAPPA, DS_NROW, DS_STRIDE, DS_TABLE,
+                     DS_TAUF, DS_TAUP)
+
+__all__ = ["DS_N_STATES", "dynamic_stall_init", "dynamic_stall_step", "lookup",
+           "DS_Y1", "DS_Y2", "DS_A34", "DS_X3", "DS_CLP", "DS_X4", "DS_FF", "DS_AE"]
+
+DS_Y1, DS_Y2, DS_A34, DS_X3, DS_CLP, DS_X4, DS_FF, DS_AE = range(8)
+DS_N_STATES = 8
+TWO_PI = 2.0 * math.pi
+MAX_TU_RATE = 1.0   # |T_u thetad| cap (OpenFAST's MaxTuOmega): the stream -> 0 limit
+MAX_ATTACHED = math.pi / 3   # the attached-flow upwash u_t tan(alpha_E) is capped at 60 deg
+
+
+@njit(cache=True, inline="always")
+def wrap(a):
+    """An angle in [-pi, pi)."""
+    return (a + math.pi) % TWO_PI - math.pi
+
+
+@njit(cache=True, inline="always")
+def lookup(params, alpha, col):
+    """Column ``col`` (0 C_l, 1 C_d, 2 f_st, 3 C_l,fs) of the 1-degree table at ``alpha``."""
+    n = int(params[DS_NROW])
+    x = (wrap(alpha) + math.pi) * (180.0 / math.pi)
+    i = int(x)
+    if i >= n - 1:
+        i = n - 2
+    w = x - i
+    base = DS_TABLE + col
+    return (1.0 - w) * params[base + DS_STRIDE * i] + w * params[base + DS_STRIDE * (i + 1)]
+
+
+@njit(cache=True, inline="always")
+def attached_angle(alpha):
+    """The angle the attached-flow lift sees: alpha, or in reversed flow the angle from the
+    trailing edge (where x4 -> 0 anyway)."""
+    a = wrap(alpha)
+    if a > 0.5 * math.pi:
+        return a - math.pi
+    if a < -0.5 * math.pi:
+        return a + math.pi
+    return a
+
+
+@njit(cache=True, inline="always")
+def inflow(params, kin):
+    """``(u_t, V, alpha_34)`` of the relative flow at the 3/4 chord (hydro's body axes)."""
+    u_t, u_n = H.pivot_flow(params, kin)
+    u_n34 = H.normal_flow_at(u_n, kin[H.K_THETAD], H.chord_station(params, 0.75))
+    return u_t, math.sqrt(u_t * u_t + u_n34 * u_n34), math.atan2(u_n34, u_t)
+
+
+@njit(cache=True, inline="always")
+def near(angle, ref):
+    """``angle`` moved by whole turns to within pi of ``ref`` (lags through +-180 deg)."""
+    return ref + wrap(angle - ref)
+
+
+@njit(cache=True, inline="always")
+def attached_lift(params, alpha_e, tu_rate):
+    return params[DS_KAPPA] * params[DS_CLA] * (attached_angle(alpha_e) - params[DS_A0]) \
+        + math.pi * tu_rate
+
+
+@njit(cache=True, inline="always")
+def separation_target(params, x3, alpha_e):
+    """f_st at HGM's alpha_F = x3 / (kappa C_la) + alpha0 (eq. 15); 0 in reversed flow (the
+    table's, where x3 lags the lift of the angle from the trailing edge)."""
+    if abs(wrap(alpha_e)) > 0.5 * math.pi:
+        return 0.0
+    return lookup(params, x3 / (params[DS_KAPPA] * params[DS_CLA]) + params[DS_A0], 2)
+
+
+@njit(cache=True, inline="always")
+def dynamic_stall_init(state, params, kin):
+    """Start in the steady state of the current kinematics (wake and boundary layer developed)."""
+    u_t, v, a34 = inflow(params, kin)
+    state[DS_Y1] = a34
+    state[DS_Y2] = a34
+    state[DS_A34] = a34
+    clp = attached_lift(params, a34, 0.0)
+    state[DS_X3] = clp
+    state[DS_CLP] = clp
+    f = separation_target(params, clp, a34)
+    state[DS_X4] = f
+    state[DS_FF] = f
+    state[DS_AE] = a34
+
+
+@njit(cache=True, inline="always")
+def advance(state, params, a34, v, tu_rate, dt):
+    """Advance the four lags over ``dt`` (exact for inputs linear over the step); alpha_E."""
+    c = params[H.P_CHORD]
+    lam = 2.0 * v / c * dt                       # dt / T_u
+    a_old = state[DS_A34]
+    a34 = near(a34, a_old)                       # continuous through +-180 deg
+    y1 = near(state[DS_Y1], a_old)
+    y2 = near(state[DS_Y2], a_old)
+    state[DS_Y1] = H.lag_first_order_hold(y1, a_old, a34, H.JONES_B1 * lam)
+    state[DS_Y2] = H.lag_first_order_hold(y2, a_old, a34, H.JONES_B2 * lam)
+    state[DS_A34] = wrap(a34)
+    alpha_e = ((1.0 - H.JONES_A1 - H.JONES_A2) * a34 + H.JONES_A1 * state[DS_Y1]
+               + H.JONES_A2 * state[DS_Y2])
+    clp = attached_lift(params, alpha_e, tu_rate)
+    state[DS_X3] = H.lag_first_order_hold(state[DS_X3], state[DS_CLP], clp, lam / params[DS_TAUP])
+    state[DS_CLP] = clp
+    f_target = separation_target(params, state[DS_X3], alpha_e)
+    x4 = H.lag_first_order_hold(state[DS_X4], state[DS_FF], f_target, lam / params[DS_TAUF])
+    state[DS_X4] = min(max(x4, 0.0), 1.0)
+    state[DS_FF] = f_target
+    state[DS_AE] = wrap(alpha_e)
+    return a34, alpha_e
+
+
+@njit(cache=True, inline="always")
+def circulatory_loads(params, u_t, v, a34, alpha_e, x4, thetad):
+    """Per-span circulatory normal force (along e_n), chordwise force (along e_c) and the normal
+    force's centre of pressure x_cp / c: HGM's blend ``x4 attached + (1 - x4) separated``.
+
+    Attached (Theodorsen/Garrick in the section's lift slope): ``N_a = 1/2 rho c kappa C_la u_t
+    w_E`` at the quarter chord and the leading-edge suction ``S_a = 1/2 rho c kappa C_la
+    (w_E - c thetad / 4)^2``, ``w_E = u_t tan alpha_E`` (the Wagner-lagged 3/4-chord upwash
+    of Theodorsen; alpha_E capped at 60 deg, where x4 ~ 0).  Separated: the
+    table's C_l,fs normal and the viscous C_d (HGM eq. 17's dC_d'' term included) along the
+    effective flow at alpha_E, at the flat plate's centre of pressure.  Finite span: Helmbold's
+    kappa and the induced drag C_l^2 / (pi A) along the relative flow at alpha_34."""
+    c, rho = params[H.P_CHORD], params[H.P_RHO]
+    q_c = 0.5 * rho * v * v * c
+    k = 0.5 * rho * c * params[DS_KAPPA] * params[DS_CLA]
+    u_a = max(u_t, 0.0)
+    a_e = min(max(attached_angle(alpha_e) - params[DS_A0], -MAX_ATTACHED), MAX_ATTACHED)
+    w_e = u_a * math.tan(a_e)
+    sig = w_e - 0.25 * c * thetad
+    n_a = k * u_a * w_e
+    s_a = k * sig * sig
+    cl_fs = lookup(params, alpha_e, 3)
+    cd_e = lookup(params, alpha_e, 1)
+    f_e = lookup(params, alpha_e, 2)
+    ddf = 0.5 * (math.sqrt(f_e) - math.sqrt(x4)) - 0.25 * (f_e - x4)
+    cd = cd_e + (cd_e - params[DS_CD0]) * ddf
+    ce, se = math.cos(alpha_e), math.sin(alpha_e)
+    n_s = q_c * ((1.0 - x4) * cl_fs * ce + cd * se)
+    t_s = q_c * ((1.0 - x4) * cl_fs * se - cd * ce)
+    n_c = x4 * n_a + n_s
+    t_c = x4 * s_a + t_s
+    if params[DS_AR] > 0.0 and q_c > 0.0:
+        ca, sa = math.cos(a34), math.sin(a34)
+        cl = (n_c * ca + t_c * sa) / q_c                      # lift coefficient so far
+        d_i = q_c * cl * cl / (math.pi * params[DS_AR])
+        n_c += d_i * sa
+        t_c -= d_i * ca
+    xcp = 0.25 + (1.0 - x4) * (H.flat_plate_xcp(alpha_e) - 0.25)
+    return n_c, t_c, xcp
+
+
+@njit(cache=True, inline="always")
+def dynamic_stall_step(state, params, kin, dt, out6):
+    """Advance to ``t + dt`` and write the load there (hydro's conventions)."""
+    c = params[H.P_CHORD]
+    u_t, v, a34 = inflow(params, kin)
+    tu_rate = 0.0
+    if v > 0.0:
+        tu_rate = min(max(0.5 * c * kin[H.K_THETAD] / v, -MAX_TU_RATE), MAX_TU_RATE)
+    a34, alpha_e = advance(state, params, a34, v, tu_rate, dt)
+    n_c, t_c, xcp = circulatory_loads(params, u_t, v, a34, alpha_e, state[DS_X4], kin[H.K_THETAD])
+    n_nc = H.noncirculatory_normal(params, kin, u_t)
+    fx, fy = H.body_to_lab(n_c + n_nc, t_c, kin[H.K_THETA])
+    mz = H.chord_station(params, xcp) * n_c + H.noncirculatory_moment(params, kin, u_t, n_nc)
+    H.write_planar_load(out6, params, fx, fy, mz)

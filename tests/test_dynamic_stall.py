@@ -1,0 +1,125 @@
+"""Tests of the ``dynamic_stall`` flow model (runtime/sim/dynamic_stall.py, docs/flow-model.md).
+
+References independent of the implementation: Theodorsen's (1935) lift with the exact C(k),
+Garrick's (1936) closed-form mean thrust (test_hydro's references), and the published static
+polar (Sheldahl & Klimas 1981) the model must return in the quasi-steady limit.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cpsrecipe.runtime.sim import hydro as h
+from cpsrecipe.runtime.sim import polars as P
+from cpsrecipe.runtime.sim.loop import HYDRO_IDS, MODELS
+from test_hydro import (CHORD, RHO, SPAN, U0, fit_harmonic, garrick_ct_pitch, harmonic,
+                        last_cycles, periodic_time, q_dyn, run, theodorsen_loads)
+
+DS = MODELS["dynamic_stall"]
+
+
+def thin_airfoil_params(pivot):
+    """The model on thin-airfoil theory's polar: C_l = 2 pi alpha, attached (f = 1) to 90 deg,
+    no viscous drag, 2-D: what Theodorsen and Garrick assume."""
+    a = np.radians(P.GRID)
+    attached = np.abs(a) <= 0.5 * math.pi
+    cl = np.where(attached, 2 * math.pi * a, 0.0)
+    polar = P.Polar("thin", "thin airfoil", 1e6, a, cl, np.zeros_like(a), 2 * math.pi, 0.0, 0.0,
+                    attached.astype(float), 0.5 * cl)
+    base = h.make_params(U0, RHO, CHORD, SPAN, pivot, cd0=0.0)
+    return np.concatenate([base, P.polar_block(polar, 0.0)])
+
+
+def pitching(p, k, theta0, steps_per_cycle=200):
+    t, dt, w, period = periodic_time(k, U0, CHORD, steps_per_cycle)
+    loads = run(DS, p, harmonic(t, 2, theta0, w), dt)
+    return t, w, loads, last_cycles(t, period)
+
+
+def test_selectable_by_name_next_to_the_existing_models():
+    assert {"theodorsen", "flat_plate", "none", "dynamic_stall"} <= set(HYDRO_IDS)
+    assert set(HYDRO_IDS) == set(MODELS)
+
+
+@pytest.mark.parametrize("k", [0.9, 1.8, 3.6, 5.4])
+def test_small_amplitude_pitch_is_theodorsen_and_garrick(k):
+    """1 deg about the leading edge (alpha_34 stays below ~10 deg): lift amplitude within 2.5 %
+    of Theodorsen's with the exact C(k) (Jones' fit of Wagner's function is ~2 % off) and
+    C_T within 5 % of Garrick's closed form."""
+    theta0 = math.radians(1.0)
+    t, w, loads, sel = pitching(thin_airfoil_params(0.0), k, theta0)
+    _, amp = fit_harmonic(t[sel], loads[sel, h.L_FY], w)
+    lift, _ = theodorsen_loads(k, U0, RHO, CHORD, 0.0, theta0, 0.0)
+    assert abs(amp) == pytest.approx(abs(lift) * SPAN, rel=0.025)
+    ct = loads[sel, h.L_FX].mean() / q_dyn()
+    assert ct == pytest.approx(garrick_ct_pitch(k, 0.0, theta0), rel=0.05)
+
+
+def test_small_amplitude_lift_scales_with_the_sections_slope_and_span():
+    """With the NACA polar and a finite span the lift amplitude is Theodorsen's times
+    C_la / 2 pi times Helmbold's ratio (within the 2.5 % of Jones' fit)."""
+    k, theta0 = 1.8, math.radians(1.0)
+    p = h.make_params(U0, RHO, CHORD, SPAN, 0.25, profile="NACA0012", nu=1e-6)
+    t, w, loads, sel = pitching(p, k, theta0)
+    _, amp = fit_harmonic(t[sel], loads[sel, h.L_FY], w)
+    lift, _ = theodorsen_loads(k, U0, RHO, CHORD, 0.25, theta0, 0.0)
+    # the non-circulatory part is unchanged: compare the circulatory share only
+    lift_nc, _ = theodorsen_loads(k, U0, RHO, CHORD, 0.25, theta0, 0.0,
+                                  cfun=lambda k: 0.0)
+    factor = p[P.DS_CLA] / (2 * math.pi) * p[P.DS_KAPPA]
+    expected = abs((lift - lift_nc) * factor + lift_nc) * SPAN
+    assert 0.5 < factor < 0.7
+    assert abs(amp) == pytest.approx(expected, rel=0.025)
+
+
+def static_ramp(p, deg_from, deg_to, seconds):
+    """A slow pitch ramp at rest in the stream: (alpha deg, C_l, C_d) along it."""
+    dt = 2e-3
+    t = np.arange(0.0, seconds, dt)
+    a = np.radians(deg_from + (deg_to - deg_from) * t / seconds)
+    kin = np.zeros((len(t), 9))
+    kin[:, 2] = a
+    kin[:, 5] = math.radians(deg_to - deg_from) / seconds
+    loads = run(DS, p, kin, dt)
+    q = 0.5 * RHO * U0 ** 2 * CHORD * SPAN
+    return np.degrees(a), loads[:, h.L_FY] / q, -loads[:, h.L_FX] / q
+
+
+@pytest.mark.parametrize("profile", ["NACA0012", "NACA0018"])
+def test_slow_ramp_returns_the_published_static_polar(profile):
+    """2-D (no span correction), a ramp of 0.2 deg/s at U = 0.1 m/s (a reduced pitch rate of
+    1e-4): C_l and C_d follow the Sheldahl & Klimas table through stall, post-stall and
+    reversed flow within 0.03 (and 5 % of C_d)."""
+    base = h.make_params(U0, RHO, CHORD, SPAN, 0.25, cd0=0.0)
+    polar = P.load_polar(profile, 4e4)
+    p = np.concatenate([base, P.polar_block(polar, 0.0)])
+    alpha, cl, cd = static_ramp(p, 0.0, 178.0, 890.0)
+    table_a = np.degrees(polar.alpha)
+    for deg in (2, 4, 6, 15, 25, 45, 90, 135, 160, 175):
+        i = int(np.argmin(np.abs(alpha - deg)))
+        ref_cl = np.interp(alpha[i], table_a, polar.cl)
+        ref_cd = np.interp(alpha[i], table_a, polar.cd)
+        assert cl[i] == pytest.approx(ref_cl, abs=0.03), deg
+        assert cd[i] == pytest.approx(ref_cd, abs=max(0.03, 0.05 * ref_cd)), deg
+
+
+def test_dynamic_stall_overshoots_the_static_maximum():
+    """A fast ramp through stall (reduced rate 0.02) keeps the flow attached past the static
+    stall angle: the peak C_l exceeds the static C_l,max (the dynamic-stall lift overshoot)."""
+    base = h.make_params(U0, RHO, CHORD, SPAN, 0.25, cd0=0.0)
+    polar = P.load_polar("NACA0012", 4e4)
+    p = np.concatenate([base, P.polar_block(polar, 0.0)])
+    rate = 0.02 * 2 * U0 / CHORD                       # rad/s
+    seconds = math.radians(30.0) / rate
+    _, cl, _ = static_ramp(p, 0.0, 30.0, seconds)
+    assert cl.max() > 1.3 * polar.cl[180:200].max()
+
+
+def test_profile_without_a_polar_is_refused_by_name():
+    with pytest.raises(ValueError, match=r"no published polar for profile 'plate'"):
+        h.make_params(U0, RHO, CHORD, SPAN, 0.0, profile="plate", hydro="dynamic_stall")
+    # the other models keep the nine-entry vector for such a profile
+    assert h.make_params(U0, RHO, CHORD, SPAN, 0.0, profile="plate").shape == (h.N_PARAMS,)
