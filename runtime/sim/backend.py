@@ -90,7 +90,8 @@ class SimBackend:
         self.hp = H.make_params(U=U, rho=float(trial.flow["rho"]), chord=float(trial.model["chord"]),
                                 span=float(trial.model["span"]), pivot=float(trial.model["pivot"]),
                                 nu=float(trial.flow["nu"]),
-                                depth=self.rig.sensor_mount.pressure_depth(float(trial.model["span"])))
+                                depth=self.rig.sensor_mount.pressure_depth(float(trial.model["span"])),
+                                profile=str(trial.model["profile"]), hydro=trial.hydro)
         self.hydro = HYDRO_IDS[trial.hydro]
 
     def calibrate(self, seconds: float) -> np.ndarray:
