@@ -18,6 +18,7 @@ import numpy as np
 
 from . import command_ranges, envelope, units
 from . import budget
+from .coupling import payload_coupling
 from .errors import InputError, InputErrors, close_matches
 from .expressions import (CONSTANTS, FUNCTIONS, RESERVED_WORDS, ExpressionError, evaluate,
                           names_in)
@@ -659,9 +660,14 @@ class _Compiler:
         load = spec.load or DEFAULT_LOAD[axis]
         cutoff = cols["cutoff"].tolist() if "cutoff" in cols else [None] * n
         order = spec.filter.order if spec.filter else 4
-        terms = [[ExtraTermPlan.trusted(gain=g, signal_axis=t.signal.split(".")[0],
-                                        signal=t.signal.split(".")[1], factor=t.factor)
-                  for g in gains.tolist()] for t, gains in zip(spec.extra, cols["extra"])]
+        terms = []
+        for t, gains in zip(spec.extra, cols["extra"]):
+            src, signal = t.signal.split(".")
+            # the gain is the effective structure's; the sensor carries the payload's own
+            own = payload_coupling(self.rig, load, spec.frame, src, signal, t.factor)
+            terms.append([ExtraTermPlan.trusted(gain=g, virtual_gain=g - own, signal_axis=src,
+                                                signal=signal, factor=t.factor)
+                          for g in gains.tolist()])
         extra = [list(per) for per in zip(*terms)] if terms else [[] for _ in range(n)]
         lo, hi = (c.tolist() for c in cols["limits"])
         return [PassivePlan.trusted(mass=m, virtual_mass=mv, damping=b, stiffness=k, load=load,

@@ -30,6 +30,7 @@ from typing import Iterable, Optional
 
 import numpy as np
 
+from .coupling import virtual_gain
 from .rig import AXES, LOAD_CHANNELS, Rig, payload_mass
 
 GROWTH_TOL = 1e-6      # spectral radius above 1 + this is growth (e-fold in > 1000 s at 1 kHz)
@@ -241,7 +242,8 @@ class Loop:
                 if src not in self.plans or term.factor == "sin(theta)":
                     continue
                 kind = ("x", "v", "a")[SIGNAL_KIND[term.signal]]
-                f = f + term.gain * (out if src in done else Z)[I[(src, kind)]]
+                gain = virtual_gain(term, p, self.rig)   # the payload's own part is in load
+                f = f + gain * (out if src in done else Z)[I[(src, kind)]]
             x, v, acc = Z[I[(a, "x")]], Z[I[(a, "v")]], Z[I[(a, "a")]]
             mv, b, k, h = self.mv[a], p.damping, p.stiffness, 0.5 * dt
             v1 = (f - k * (x + h * v) + mv * (v / h + acc)) / (mv / h + b + k * h)
@@ -334,7 +336,8 @@ def axis_margins(trial, rig: Rig, cache: Optional[dict] = None,
 def plan_signature(p) -> tuple:
     """What the loop of a passive plan depends on, hashable."""
     return (p.mass, p.virtual_mass, p.damping, p.stiffness, p.load, p.frame, p.filter_cutoff,
-            p.filter_order, tuple((t.gain, t.signal_axis, t.signal, t.factor) for t in p.extra))
+            p.filter_order, tuple((t.gain, t.virtual_gain, t.signal_axis, t.signal, t.factor)
+                                               for t in p.extra))
 
 
 def smallest_virtual_mass(trial, rig: Rig, axis: str, threshold: float,

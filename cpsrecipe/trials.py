@@ -92,7 +92,12 @@ class TrajectoryPlan(Frozen):
 
 
 class ExtraTermPlan(Frozen):
+    """``gain`` is the effective structure's (the recipe's, e.g. section 3.2's S);
+    ``virtual_gain`` is what the controller adds, the payload's own part taken off
+    (cpsrecipe.coupling; None in trial lists written before it was recorded)."""
+
     gain: float
+    virtual_gain: Optional[float] = None
     signal_axis: str
     signal: Literal["position", "velocity", "acceleration"]
     factor: Literal["1", "cos(theta)", "sin(theta)"] = "1"

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..coupling import virtual_gain
 from ..rig import AXES, LOAD_CHANNELS, Rig
 from ..schedule import mode_samples
 from ..stability import virtual_mass
@@ -108,9 +109,9 @@ def _passive_row(plan: AxisPlan, rig: Rig, sos_out: np.ndarray, extra_out: np.nd
         row[K.P_FILTER] = sos.shape[0]
     if len(p.extra) > K.MAX_EXTRA:
         raise ValueError(f"at most {K.MAX_EXTRA} extra terms per axis")
-    for j, term in enumerate(p.extra):
-        extra_out[j] = (term.gain, AXES.index(term.signal_axis), SIGNAL_KIND[term.signal],
-                        FACTOR[term.factor])
+    for j, term in enumerate(p.extra):   # the payload's own part taken off, as of the mass
+        extra_out[j] = (virtual_gain(term, p, rig), AXES.index(term.signal_axis),
+                        SIGNAL_KIND[term.signal], FACTOR[term.factor])
     row[K.P_NEXTRA] = len(p.extra)
     return row
 

@@ -557,11 +557,17 @@ def test_extra_term_heave_coupling_forced_oscillator():
                                          "factor": "cos(theta)"}],
                               "limits": ["-90 deg", "90 deg"]}}},
         duration="17 / f", params={"f": f})    # whole cycles: the cosine ends at rest
-    plan = trial_plan(compile_dict(data).trials[0], RIG)
+    trial = compile_dict(data).trials[0]
+    plan = trial_plan(trial, RIG)
     n = plan.n
     rec = drive(plan, np.zeros((n, 6)))
     assert rec["status"] == K.OK
     t = np.arange(n) * DT
+    # with no load at all (not even the payload's) the kernel realises its own S: the
+    # recipe's less the payload's static moment -m c_x, which a real sensor carries
+    # (tests/test_static_moment.py flies the whole S on the simulator)
+    S = trial.axes["theta"].passive.extra[0].virtual_gain
+    assert S == pytest.approx(0.002 + RIG.payload.mass * RIG.payload.centre_of_mass[0])
     # Y follows eq. 13 exactly and theta's drive is S * h'' * cos(theta)
     np.testing.assert_allclose(rec["cmd"][:, Y], h0 * np.cos(w * t), atol=1e-15)
     np.testing.assert_allclose(rec["acc"][:, Y], -h0 * w ** 2 * np.cos(w * t), atol=1e-13)
@@ -571,12 +577,12 @@ def test_extra_term_heave_coupling_forced_oscillator():
     H = 1.0 / (kappa - I * w ** 2 + 1j * b * w)
     want = -S * h0 * w ** 2 * H          # complex amplitude of theta against cos(w t)
     amp, phase = fit_sinusoid(t[fit], rec["cmd"][fit, TH], w)
-    # amplitude 0.023 rad: cos(theta) = 1 - 2.6e-4 at the peak (a ~ -2e-4 amplitude effect,
-    # measured -2.0e-4), the transient's remnant < 3e-4: 0.5 % covers both with margin
+    # amplitude 0.041 rad: cos(theta) = 1 - 8.4e-4 at the peak (a ~ -6e-4 amplitude effect),
+    # the transient's remnant < 3e-4: 0.5 % covers both with margin
     assert amp == pytest.approx(abs(want), rel=5e-3)
     # sin(w t + phi) = cos(w t + phi - pi/2)
     assert abs(wrap(phase - math.pi / 2 - np.angle(want))) < 5e-3
-    assert 0.01 < amp < 0.05            # small theta, as the check assumes
+    assert 0.01 < amp < 0.05            # small theta, as the check assumes (0.041 rad)
     # step by step the drive is S h''_k cos(theta) with theta the pitch command so far
     # (the previous step's: theta is the axis being integrated), and Y's acceleration of
     # this very step (active axes are stepped first)

@@ -134,6 +134,11 @@ def fitted_mass(trial, got, axis: str, cutoff: float, window=None) -> float:
     else:
         sensed = load[:, 0] * s + load[:, 1] * c
     fluid = sensed + payload_mass(RIG, axis) * a                # what the payload hid
+    if ch == 5:   # and its static moment: Mz = -m (r_x y'' - r_y x''), r = R(theta) c
+        (cx, cy, _), mp = RIG.payload.centre_of_mass, RIG.payload.mass
+        ay, ax = (np.gradient(np.gradient(lowpass(ds[f"axes/{q}/measured"].astype(float),
+                                                  cutoff), DT), DT) for q in ("Y", "X"))
+        fluid += mp * ((cx * c - cy * s) * ay - (cx * s + cy * c) * ax)
     extra = np.zeros_like(fluid)
     for term in p.extra:                                        # virtual terms, as defined
         sig = lowpass(ds[f"axes/{term.signal_axis}/" + {"position": "command",

@@ -111,6 +111,7 @@ trials:
         frame: lab
         extra:
         - gain: 0.014325600000000003
+          virtual_gain: 0.008725600000000002
           signal_axis: Y
           signal: acceleration
           factor: cos(theta)
@@ -240,6 +241,7 @@ trials:
         frame: lab
         extra:
         - gain: 0.014325600000000003
+          virtual_gain: 0.008725600000000002
           signal_axis: Y
           signal: acceleration
           factor: cos(theta)

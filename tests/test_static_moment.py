@@ -1,0 +1,114 @@
+"""Issue 13: the static moment of section 3.2 is the recipe's, whatever the payload's.
+
+I theta'' = M_p - kappa theta + S h'' cos(theta) with S = m_foil r, the static moment of
+the whole (effective) foil.  The sensor already carries the payload's own, -m c_x h''
+cos(theta) on Mz (the rig file's 0.8 kg, 7 mm aft of the axis: +5.6e-3 kg m), so the
+kernel must add S - m (-c_x), not S.  Checked against the closed form, not the kernel:
+on the simulator with no flow, heave h = h0 cos(w t) prescribed, the steady response of
+I theta'' + b theta' + kappa theta = S h'' cos(theta) is, for small angles,
+
+    Theta = -S w^2 H / (kappa - I w^2 + i b w)
+
+so S = -Theta (kappa - I w^2 + i b w) / (w^2 H) from the complex amplitudes of the
+*measured* theta and h over whole cycles (both follow their commands by the rig's lag,
+which cancels in the ratio).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from cpsrecipe.rig import payload_mass
+
+from test_effective_mass import RIG, project, run
+
+H0, F, F_N, INERTIA, S, ZETA = 0.02, 0.6, 1.2, 1.55e-3, 1.4e-2, 0.2
+KAPPA = INERTIA * (2 * math.pi * F_N) ** 2
+DAMPING = 2 * ZETA * math.sqrt(KAPPA * INERTIA)
+SETTLE, DURATION = 1.0, 20.0   # the transient (zeta 0.2 at 1.2 Hz) is e^-15 after 10 s
+
+RECIPE = f"""\
+recipe: static-moment
+rig: rigs/isu-4axis.yaml
+model: {{profile: plate, chord: 0.1 m, span: 0.1 m}}
+flow: {{U: 0, medium: air}}
+trial: {{duration: {DURATION} s, settle: {{before: {SETTLE} s, after: 0 s}}}}
+axes:
+  Y:
+    active: {{trajectory: cosine, amplitude: {H0} m, frequency: {F} Hz}}
+  theta:
+    passive:
+      inertia: {INERTIA}
+      stiffness: {KAPPA}
+      damping: {DAMPING}
+      load: Mz
+      extra: [{{gain: {S}, signal: Y.acceleration, factor: cos(theta)}}]
+simulation: {{hydro: none}}
+"""
+CENTRED = ("\npayload: {mass: 0.8 kg, centre_of_mass: [0 mm, 0 mm, 100 mm], "
+           "inertia: 1.608e-4 kg m^2}\n")
+
+
+def realised_static_moment(got) -> complex:
+    """S from the measured theta and h over the last 6 whole heave cycles."""
+    ds = got["datasets"]
+    t = ds["time"]
+    w = 2 * math.pi * F
+    t1 = SETTLE + DURATION
+    i = (t >= t1 - 6 / F) & (t < t1)
+    phase = np.exp(-1j * w * t[i])
+
+    def amplitude(key):
+        return 2 * np.mean(ds[key].astype(float)[i] * phase)
+
+    theta, h = amplitude("axes/theta/measured"), amplitude("axes/Y/measured")
+    return -theta * (KAPPA - INERTIA * w ** 2 + 1j * DAMPING * w) / (w ** 2 * h)
+
+
+def fly(tmp_path, name, payload=""):
+    path = project(tmp_path, RECIPE.replace("static-moment", name) + payload, name)
+    ((trial, got),) = run(path, tmp_path / f"{name}.h5").values()
+    assert got["status"] == "complete", got["exit_reason"]
+    return trial, realised_static_moment(got)
+
+
+def test_the_realised_static_moment_is_the_recipes(tmp_path):
+    trial, s = fly(tmp_path, "static-moment")
+    term = trial.axes["theta"].passive.extra[0]
+    m, (cx, cy, _) = RIG.payload.mass, RIG.payload.centre_of_mass
+    # the trial list shows both: the recipe's S and the kernel's, the payload's own off
+    assert term.gain == pytest.approx(S)
+    assert term.virtual_gain == pytest.approx(S + m * cx)        # c_x = -7 mm: S - 5.6e-3
+    print(f"realised S = {abs(s):.5g} kg m (phase {math.degrees(np.angle(s)):+.2f} deg), "
+          f"recipe {S:.5g} ({100 * (abs(s) / S - 1):+.2f} %)")
+    assert abs(s) == pytest.approx(S, rel=0.01)
+    assert abs(np.angle(s)) < math.radians(3)   # in phase: the lag cancels in the ratio
+
+
+def test_the_check_fails_on_the_double_counted_static_moment(tmp_path, monkeypatch):
+    """A kernel that adds the recipe's S as given realises S + the payload's own
+    (S - m c_x = 1.96e-2 kg m, +40 %): the check above can fail."""
+    from cpsrecipe.runtime import plan
+
+    monkeypatch.setattr(plan, "virtual_gain", lambda term, p, rig: term.gain)
+    _, s = fly(tmp_path, "static-moment-double")
+    own = -RIG.payload.mass * RIG.payload.centre_of_mass[0]
+    print(f"double-counted: realised S = {abs(s):.5g} kg m ({100 * (abs(s) / S - 1):+.1f} %), "
+          f"S + m_p (-c_x) = {S + own:.5g}")
+    assert abs(s) == pytest.approx(S + own, rel=0.01)
+    assert abs(abs(s) / S - 1) > 0.3
+
+
+def test_a_centred_payload_realises_the_same_static_moment(tmp_path):
+    """The payload's centre of mass on the axis (nothing to take off) or 7 mm aft of it:
+    the same realised S, the recipe's."""
+    centred, s0 = fly(tmp_path, "static-moment-centred", CENTRED)
+    assert centred.axes["theta"].passive.extra[0].virtual_gain == pytest.approx(S)
+    assert payload_mass(RIG, "theta") != pytest.approx(1.608e-4)   # the rig's is off-axis
+    _, s7 = fly(tmp_path, "static-moment-aft")
+    print(f"realised S: centred {abs(s0):.5g}, 7 mm aft {abs(s7):.5g} kg m")
+    assert abs(s0) == pytest.approx(S, rel=0.01)
+    assert abs(s7) == pytest.approx(abs(s0), rel=0.01)
