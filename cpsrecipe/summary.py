@@ -61,6 +61,8 @@ def print_summary(trials: TrialList, output: Optional[Path] = None,
         line = margin_line(trials, rig.limits.passive_min_gain_margin)
         if line:
             console.print(line)
+    for line in coupling_lines(trials):
+        console.print(line)
 
 
 def margin_line(trials: TrialList, threshold: float) -> str:
@@ -72,3 +74,22 @@ def margin_line(trials: TrialList, threshold: float) -> str:
         return ""
     return ("passive loop gain margin with the rig's lag (docs/stability.md; the rig wants >= "
             f"{threshold:g}): " + ", ".join(f"{a} {g:.2f}" for a, g in worst.items()))
+
+
+def coupling_lines(trials: TrialList) -> list[str]:
+    """Each passive coupling term whose gain the payload changes: the recipe's
+    (effective) gain and the kernel's (the payload's own static moment taken off;
+    cpsrecipe.coupling), over all trials."""
+    seen: dict[tuple, tuple[set, set]] = {}
+    for t in trials.trials:
+        for axis, plan in t.axes.items():
+            for j, term in enumerate(plan.passive.extra if plan.passive else ()):
+                if term.virtual_gain is not None and term.virtual_gain != term.gain:
+                    key = (axis, j, f"{term.signal_axis}.{term.signal} {term.factor}")
+                    gains, virtual = seen.setdefault(key, (set(), set()))
+                    gains.add(term.gain)
+                    virtual.add(term.virtual_gain)
+    span = lambda v: f"{min(v):.4g}" if len(v) == 1 else f"{min(v):.4g}..{max(v):.4g}"  # noqa: E731
+    return [f"{axis} extra[{j}] ({what}): gain {span(g)} from the recipe, {span(v)} in the "
+            "kernel (the payload's own taken off; docs/stability.md)"
+            for (axis, j, what), (g, v) in seen.items()]

@@ -112,3 +112,28 @@ def test_a_centred_payload_realises_the_same_static_moment(tmp_path):
     print(f"realised S: centred {abs(s0):.5g}, 7 mm aft {abs(s7):.5g} kg m")
     assert abs(s0) == pytest.approx(S, rel=0.01)
     assert abs(s7) == pytest.approx(abs(s0), rel=0.01)
+
+
+def test_compile_shows_the_recipes_and_the_kernels_static_moment(tmp_path):
+    """cps compile prints both gains, and the trial list records both (like mass and
+    virtual_mass): S = m_foil r = 1.433e-2 kg m, the kernel's 1.433e-2 - 5.6e-3."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import yaml
+
+    root = Path(__file__).resolve().parents[1]
+    cps = Path(sys.executable).parent / "cps"
+    out = tmp_path / "ppv.trials.yaml"
+    done = subprocess.run([str(cps), "compile", str(root / "recipes" /
+                           "passive-pitch-validation.yaml"), "-o", str(out)],
+                          capture_output=True, text=True, env={**os.environ, "COLUMNS": "200"})
+    assert done.returncode == 0, done.stderr
+    s_recipe = 4.70 * 0.04 * 0.0762
+    s_kernel = s_recipe - 0.8 * 0.007
+    assert (f"theta extra[0] (Y.acceleration cos(theta)): gain {s_recipe:.4g} from the recipe, "
+            f"{s_kernel:.4g} in the kernel") in done.stdout
+    term = yaml.safe_load(out.read_text())["trials"][0]["axes"]["theta"]["passive"]["extra"][0]
+    assert term["gain"] == pytest.approx(s_recipe) and term["virtual_gain"] == pytest.approx(s_kernel)
