@@ -171,7 +171,8 @@ def test_csv_has_one_row_per_trial_with_params_and_metrics(runs, tmp_path):
     table = analyze(runs["water"])
     rows = list(csv.DictReader(io.StringIO(table.to_csv())))
     assert [r["id"] for r in rows] == ["0000", "0001"]
-    assert {"St", "f", "C_T", "C_T_std", "C_P", "C_P_std", "lag_theta", "n_cycles", "status"} <= set(rows[0])
+    assert {"St", "f [1/s]", "C_T", "C_T_std", "C_P", "C_P_std", "lag_theta [s]", "n_cycles",
+            "status"} <= set(rows[0])                # units in the header, dimensionless bare
     assert "St_measured" not in rows[0]          # equal to the parameter: not repeated
     assert float(rows[0]["C_T"]) == pytest.approx(0.5, rel=1e-4)
 
@@ -286,3 +287,33 @@ def test_crossing_cycles_give_the_same_answer(runs):
     for r in a.rows:
         assert r.result.metrics["C_T"].mean == pytest.approx(0.5, rel=2e-3)
         assert "crossings" in r.result.cycles
+
+
+def test_csv_header_units_match_the_values(runs, tmp_path):
+    """`cps analyze -o`: each header's unit converts its SI value to what the synthetic run
+    was built from (a 10 deg sine lagging 11 ms, U 0.1 m/s, chord 0.1 m, rho 1000 kg/m^3)."""
+    from cpsrecipe.units import registry
+
+    out = tmp_path / "units.csv"
+    done = subprocess.run([CPS, "analyze", str(runs["water"]), "-o", str(out), "--no-store"],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    header = next(csv.reader(out.open()))
+    row = next(csv.DictReader(out.open()))
+    units = {h.split(" [")[0]: h.split(" [")[1].rstrip("]") if " [" in h else "" for h in header}
+    ureg = registry()
+
+    def value(name, unit):
+        return ureg.Quantity(float(row[f"{name} [{units[name]}]"]), units[name]).to(unit).magnitude
+
+    assert units["theta0_measured"] == "rad" and units["amp"] == "rad"
+    assert value("theta0_measured", "deg") == pytest.approx(10.0, rel=1e-4)   # the known sine
+    assert value("amp", "deg") == pytest.approx(10.0, rel=1e-9)     # written to 10 digits
+    assert value("lag_theta", "ms") == pytest.approx(LAG_STEPS, abs=0.02)
+    assert value("U", "m/s") == pytest.approx(U) and value("chord", "cm") == pytest.approx(10.0)
+    assert value("rho", "kg/m^3") == pytest.approx(RHO)
+    # f = St U / (2 c sin(amp)): a frequency, unit inferred through the derive expression
+    assert units["f"] == "1/s"
+    assert value("f", "Hz") == pytest.approx(0.2 * U / (2 * CHORD * math.sin(math.radians(10))))
+    assert units["C_T"] == "" and "C_T" in row and units["St"] == ""   # dimensionless: bare
+    assert units["id"] == units["status"] == ""

@@ -403,10 +403,10 @@ def test_analysis_follows_the_mount_the_vawt_lab_loads_agree(tmp_path):
                                   timeout=600)
             assert done.returncode == 0, done.stderr
         rows[mount] = next(csv.DictReader((tmp_path / f"{mount}.csv").open()))
-    for key in ("F_tan", "F_norm"):
+    for key in ("F_tan [N]", "F_norm [N]"):          # the CSV header carries the units
         fixed, turning = float(rows["fixed"][key]), float(rows["turning"][key])
         assert fixed == pytest.approx(turning, rel=0.02, abs=0.01), key
-    assert float(rows["fixed"]["F_norm"]) != pytest.approx(0.0, abs=0.3)
+    assert float(rows["fixed"]["F_norm [N]"]) != pytest.approx(0.0, abs=0.3)
     for mount in ("fixed", "turning"):
         with Results(tmp_path / f"{mount}.h5") as r:
             assert r.info.trial_list.sensor_mount == mount

@@ -41,6 +41,8 @@ class AnalysisTable:
     settings: Settings
     corrections: dict[str, str]
     rows: list[Row]
+    #: SI unit of each parameter ("" dimensionless, "SI" unknown): :mod:`.columns`
+    param_units: dict[str, str] = field(default_factory=dict)
 
     # ---- columns
     def param_names(self) -> list[str]:
@@ -106,15 +108,25 @@ class AnalysisTable:
                          for r in self.rows])
 
     def units(self) -> dict[str, str]:
-        u = {}
+        """Unit of each parameter and metric column (its values are in it: SI, and
+        ``deg`` for the phases the analysis gives in degrees)."""
+        u = {k: self.param_units.get(k, "SI") for k in self.param_names()}
         for col, m in self._metric_columns():
             u[col] = u[f"{col}_std"] = UNITS.get(m, "")
         return u
 
+    def header(self) -> list[str]:
+        """The CSV header: ``name [unit]`` for a column with a unit, the bare name for a
+        dimensionless one (``C_T``) and for id, status, ...; ``[SI]``: a derived parameter
+        whose unit cps cannot tell, in SI units."""
+        units = self.units()
+        return [f"{c} [{units[c]}]" if units.get(c) else c for c in self.columns()]
+
     def to_csv(self) -> str:
+        """The table as CSV, one row per trial, the units in the header (:meth:`header`)."""
         buf = io.StringIO()
         w = csv.DictWriter(buf, fieldnames=self.columns(), extrasaction="ignore", lineterminator="\n")
-        w.writeheader()
+        w.writerow(dict(zip(self.columns(), self.header())))
         for rec in self.records():
             w.writerow({k: _fmt(v) for k, v in rec.items()})
         return buf.getvalue()
@@ -184,4 +196,13 @@ def analyze(path: str | os.PathLike, *, inertia: Optional[str | os.PathLike] = N
                             trial_metrics(ctx), notes))
             progress(i + 1, total)
     return AnalysisTable(Path(path), info.trial_list.recipe, run_features(info.stored), settings,
-                         corr.describe(), rows)
+                         corr.describe(), rows, _param_units(info, rows))
+
+
+def _param_units(info: RunInfo, rows: list[Row]) -> dict[str, str]:
+    from .columns import parameter_units
+
+    params: dict[str, float] = {}
+    for r in rows:
+        params.update({k: v for k, v in r.params.items() if k not in params})
+    return parameter_units(str(info.attrs.get("recipe", "")), info.trial_list.overrides, params)

@@ -37,6 +37,8 @@ class Block:
     caption: str
     svg: str
     half: bool = False   # a small figure: two side by side
+    #: the plotted series, legend label -> (x, y): what the figure shows, for tests and readers
+    data: dict[str, tuple[list[float], list[float]]] = field(default_factory=dict)
 
 
 @dataclass
@@ -55,6 +57,12 @@ class Inputs:
 
     def trial(self, tid: str) -> Trial:
         return self.info.trials[tid]
+
+    @cached_property
+    def sweep_shown(self):
+        from ..analysis.columns import sweep_shown
+
+        return sweep_shown(str(self.info.attrs.get("recipe", "")), self.info.trial_list.overrides)
 
     @cached_property
     def corrections(self):
@@ -81,6 +89,51 @@ def _group(rows: list[Row], trials: dict[str, Trial]) -> dict[tuple, list[Row]]:
     return out
 
 
+def _x_variables(points: list[tuple[dict[str, float], float]], x_name: str, varying: list[str]) -> set[str]:
+    """The sweep variables the figure's x stands for: ``x_name`` itself, else those that fix x
+    (equal values, equal x), else the one x follows most closely."""
+    if x_name in varying:
+        return {x_name}
+    fixing = set()
+    for v in varying:
+        xs: dict[float, list[float]] = {}
+        for sweep, x in points:
+            xs.setdefault(round(sweep[v], 12), []).append(x)
+        if all(np.ptp(g) <= 1e-6 * max(np.max(np.abs(g)), 1e-12) for g in xs.values()):
+            fixing.add(v)
+    if fixing or not varying:
+        return fixing
+    x = np.array([p[1] for p in points])
+
+    def corr(v):
+        s = np.array([p[0][v] for p in points])
+        return abs(np.corrcoef(s, x)[0, 1]) if np.ptp(s) and np.ptp(x) else 0.0
+
+    return {max(varying, key=corr)}
+
+
+def _series_groups(inp: Inputs, groups: dict[tuple, list[Row]], x_name: str,
+                   x_of: Callable[[list[Row]], float]) -> list[tuple[str, list[list[Row]]]]:
+    """Sweep points (``groups``) split into one curve per combination of the other sweep
+    variables, labelled with their values in the recipe's units: ``h0 = 1.91 cm``."""
+    keys = list(groups)
+    sweeps = [dict(k) for k in keys]
+    names = list(dict.fromkeys(n for s in sweeps for n in s))
+    varying = [n for n in names if len({s.get(n) for s in sweeps}) > 1 and all(n in s for s in sweeps)]
+    points = [(s, x_of(groups[k])) for s, k in zip(sweeps, keys)]
+    legend = [n for n in varying if n not in _x_variables(points, x_name, varying)]
+    curves: dict[tuple, list[list[Row]]] = {}
+    for s, k in zip(sweeps, keys):
+        curves.setdefault(tuple(s[n] for n in legend), []).append(groups[k])
+    shown = inp.sweep_shown
+    out = []
+    for combo in sorted(curves):
+        label = ", ".join(f"{n} = {shown[n].format(v) if n in shown else f'{v:.4g}'}"
+                          for n, v in zip(legend, combo))
+        out.append((label, curves[combo]))
+    return out
+
+
 def _pooled(rows: list[Row], name: str) -> tuple[float, float]:
     """Mean over repeats of the trial means, and the pooled cycle-to-cycle std."""
     vals = [r.result.metrics.get(name) for r in rows]
@@ -94,6 +147,14 @@ def _pooled(rows: list[Row], name: str) -> tuple[float, float]:
 def _mean(row: Row, name: str) -> float:
     v = row.result.metrics.get(name, row.params.get(name))
     return v.mean if isinstance(v, Stat) else (math.nan if v is None else float(v))
+
+
+def _data(series: list[F.Series]) -> dict[str, tuple[list[float], list[float]]]:
+    return {s.label: (np.asarray(s.x, float).tolist(), np.asarray(s.y, float).tolist()) for s in series}
+
+
+def _legend_names(series: list[F.Series]) -> list[str]:
+    return [part.split(" = ")[0] for part in series[0].label.split(", ")] if series[0].label else []
 
 
 def _decimate(*arrays: np.ndarray, n: int = 2500):
@@ -111,19 +172,17 @@ def pitching_section(inp: Inputs) -> list[Block]:
     if not rows:
         return []
     groups = _group(rows, inp.info.trials)
-    by_amp: dict[float, list[tuple[float, float, float, float, float]]] = {}
-    for members in groups.values():
-        t = inp.trial(members[0].id)
-        amp = float(t.axes["theta"].active.params.get("amplitude", math.nan))
-        St = _mean(members[0], "St")
-        fs = _mean(members[0], "f_star")
-        ct, ct_e = _pooled(members, "C_T")
-        cp, cp_e = _pooled(members, "C_P")
-        by_amp.setdefault(round(amp, 9), []).append((St, fs, ct, ct_e, cp, cp_e))
     thrust, power = [], []
-    for amp, pts in sorted(by_amp.items()):
+    for label, curve in _series_groups(inp, groups, "St", lambda members: _mean(members[0], "St")):
+        pts = []
+        for members in curve:
+            ct, ct_e = _pooled(members, "C_T")
+            cp, cp_e = _pooled(members, "C_P")
+            pts.append((_mean(members[0], "St"), _mean(members[0], "f_star"), ct, ct_e, cp, cp_e))
         a = np.array(sorted(pts))
-        label = f"θ0 = {np.degrees(amp):.3g}°"
+        if not label:  # one curve: name its amplitude (the figure's legend)
+            amp = float(inp.trial(curve[0][0].id).axes["theta"].active.params.get("amplitude", math.nan))
+            label = f"θ0 = {np.degrees(amp):.3g}°"
         thrust.append(F.Series(label, co.C6 * a[:, 0] ** 2, a[:, 2], a[:, 3]))
         power.append(F.Series(label, co.C8 * a[:, 0] ** 2 + co.C9 * a[:, 0] ** 2 * a[:, 1], a[:, 4], a[:, 5]))
     allx = np.concatenate([s.x for s in thrust])
@@ -136,10 +195,11 @@ def pitching_section(inp: Inputs) -> list[Block]:
               f"Mean C_T of {n_pts} sweep points ({len(rows)} trials, repeats pooled); error bars: "
               f"cycle-to-cycle std. Least-squares slope of C_T against c6 St²: {slope:.3g} "
               f"(1 = the Floryan et al. trend, i.e. C_T = {slope * co.C6:.3g} St²).",
-              to_svg(F.scaling(thrust, "thrust"), "thrust"), half=True),
+              to_svg(F.scaling(thrust, "thrust"), "thrust"), half=True, data=_data(thrust)),
         Block("power", "Power coefficient vs c8 St² + c9 St² f* (Fig. 6c)",
               "Mean C_P = ⟨−Mz θ̇⟩ / (½ρU³cs): the power the pitch drive puts into the fluid. "
-              "Error bars: cycle-to-cycle std.", to_svg(F.scaling(power, "power"), "power"), half=True),
+              "Error bars: cycle-to-cycle std.", to_svg(F.scaling(power, "power"), "power"), half=True,
+              data=_data(power)),
     ]
     # Fig. 6(a): the trajectory of the largest amplitude, highest St trial
     best = max(rows, key=lambda r: (inp.trial(r.id).axes["theta"].active.params.get("amplitude", 0),
@@ -162,18 +222,22 @@ def passive_pitch_section(inp: Inputs) -> list[Block]:
     if not rows:
         return []
     groups = _group(rows, inp.info.trials)
-    pts = []
-    for members in groups.values():
-        fr = _mean(members[0], "f_ratio")
-        th, th_e = _pooled(members, "theta0")
-        pts.append((fr, _deg(th), _deg(th_e)))
-    a = np.array(sorted(pts))
-    k = int(np.nanargmax(a[:, 1]))
+    series = []
+    for label, curve in _series_groups(inp, groups, "f_ratio", lambda m: _mean(m[0], "f_ratio")):
+        pts = []
+        for members in curve:
+            th, th_e = _pooled(members, "theta0")
+            pts.append((_mean(members[0], "f_ratio"), _deg(th), _deg(th_e)))
+        a = np.array(sorted(pts))
+        series.append(F.Series(label, a[:, 0], a[:, 1], a[:, 2]))
+    peaks = "; ".join(f"{s.label + ': ' if s.label else ''}{np.nanmax(s.y):.3g}° at f/f_n = "
+                      f"{s.x[int(np.nanargmax(s.y))]:.3g}" for s in series if np.isfinite(s.y).any())
     blocks = [Block("resonance", "Passive pitch amplitude vs f/f_n (Fig. 7b)",
                     f"Single-sided amplitude θ0 = (max − min)/2 of the measured pitch per cycle, "
-                    f"mean over cycles and repeats; error bars: cycle-to-cycle std. Peak "
-                    f"{a[k, 1]:.3g}° at f/f_n = {a[k, 0]:.3g}.",
-                    to_svg(F.resonance(a[:, 0], a[:, 1], a[:, 2]), "resonance"), half=True)]
+                    f"mean over cycles and repeats; error bars: cycle-to-cycle std"
+                    f"{'; one curve per ' + ', '.join(_legend_names(series)) if len(series) > 1 else ''}. "
+                    f"Peak {peaks}.",
+                    to_svg(F.resonance(series), "resonance"), half=True, data=_data(series))]
     # Fig. 7(c): the lowest, nearest-to-resonance and highest frequency ratios
     frs = {r.id: _mean(r, "f_ratio") for r in rows}
     chosen: list[str] = []
@@ -352,14 +416,17 @@ def tare_section(inp: Inputs) -> list[Block]:
     if not rows:
         return []
     groups = _group(rows, inp.info.trials)
-    pts = []
-    for members in groups.values():
-        U = _mean(members[0], "U")
-        fx, e = _pooled(members, "Fx_lab")
-        pts.append((U, fx, e))
-    a = np.array(sorted(pts))
+    series = []
+    for label, curve in _series_groups(inp, groups, "U", lambda m: _mean(m[0], "U")):
+        pts = []
+        for members in curve:
+            fx, e = _pooled(members, "Fx_lab")
+            pts.append((_mean(members[0], "U"), -fx, e))
+        a = np.array(sorted(pts))
+        series.append(F.Series(label, a[:, 0], a[:, 1], a[:, 2]))
     return [Block("tare", "Stationary drag tare", "Mean lab-frame streamwise load per flow speed "
-                  "(repeats pooled); error bars: block-to-block std.", to_svg(F.tare(a[:, 0], a[:, 1], a[:, 2]), "tare"), half=True)]
+                  "(repeats pooled); error bars: block-to-block std.", to_svg(F.tare(series), "tare"),
+                  half=True, data=_data(series))]
 
 
 def tracking_section(inp: Inputs) -> list[Block]:

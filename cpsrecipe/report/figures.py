@@ -41,10 +41,7 @@ def scaling(series: list[Series], which: str):
     """Fig. 6(b)/(c): C_T vs c6 St^2 or C_P vs c8 St^2 + c9 St^2 f*, with the trend."""
     fig, ax = figure(4.6, 3.6)
     ax = ax[0, 0]
-    markers = "osD^v<>"
-    for i, s in enumerate(series):
-        ax.errorbar(s.x, s.y, yerr=s.yerr, fmt=markers[i % len(markers)], ms=4.5, capsize=2.5,
-                    color=COLORS[i % len(COLORS)], label=s.label, lw=1)
+    _curves(ax, series, line=False, legend=False)
     if which == "thrust":
         _trend(ax, [s.x for s in series], f"Floryan et al.: $C_T = c_6 St^2$, $c_6$ = {C6}")
         ax.set_xlabel("$c_6\\,St^2$")
@@ -80,17 +77,32 @@ def time_traces(t: np.ndarray, traces: list[tuple[str, np.ndarray, dict]], ylabe
     return fig
 
 
-def resonance(x: np.ndarray, y: np.ndarray, yerr: np.ndarray):
-    """Fig. 7(b): single-sided passive pitch amplitude vs f/f_n."""
+def _curves(ax, series: list[Series], line: bool = True, legend: bool = True):
+    """One colour per series: its points with error bars, joined in x order; a legend when
+    there is more than one curve or the curve has a name."""
+    markers = "osD^v<>"
+    for i, s in enumerate(series):
+        color = COLORS[i % len(COLORS)]
+        order = np.argsort(s.x)
+        if line:
+            ax.plot(np.asarray(s.x)[order], np.asarray(s.y)[order], color=color, lw=0.8, alpha=0.6)
+        ax.errorbar(s.x, s.y, yerr=s.yerr, fmt=markers[i % len(markers)], ms=4.5, capsize=2.5,
+                    color=color, label=s.label or "measured", lw=1)
+    if legend and (len(series) > 1 or any(s.label for s in series)):
+        ax.legend(loc="best", frameon=False, fontsize=7.5)
+
+
+def resonance(series: list[Series]):
+    """Fig. 7(b): single-sided passive pitch amplitude vs f/f_n, one curve per combination
+    of the other sweep variables."""
     fig, ax = figure(4.6, 3.4)
     ax = ax[0, 0]
-    order = np.argsort(x)
-    ax.plot(x[order], y[order], color=COLORS[0], lw=0.8, alpha=0.6)
-    ax.errorbar(x, y, yerr=yerr, fmt="o", ms=4.5, capsize=2.5, color=COLORS[0], label="measured")
-    k = int(np.nanargmax(y)) if np.isfinite(y).any() else None
-    if k is not None:
-        ax.annotate(f"peak {y[k]:.3g}° at f/f$_n$ = {x[k]:.3g}", (x[k], y[k]), xytext=(10, -4),
-                    textcoords="offset points", fontsize=8)
+    _curves(ax, series)
+    for s in series:
+        if np.isfinite(s.y).any():
+            k = int(np.nanargmax(s.y))
+            ax.annotate(f"peak {s.y[k]:.3g}° at f/f$_n$ = {s.x[k]:.3g}", (s.x[k], s.y[k]),
+                        xytext=(10, -4), textcoords="offset points", fontsize=8)
     ax.axvline(1.0, color=GREY, ls="--", lw=0.8)
     ax.set_xlabel("$f/f_n$")
     ax.set_ylabel("$\\theta_0$ [deg]")
@@ -257,10 +269,11 @@ def tracking(panels: list[tuple[str, np.ndarray, np.ndarray, np.ndarray, float, 
     return fig
 
 
-def tare(U: np.ndarray, Fx: np.ndarray, err: np.ndarray):
+def tare(series: list[Series]):
+    """Drag (−Fx, lab) against U, one curve per combination of the other sweep variables."""
     fig, ax = figure(4.6, 3.2)
     ax = ax[0, 0]
-    ax.errorbar(U, -Fx, yerr=err, fmt="o", ms=4.5, capsize=2.5, color=COLORS[0])
+    _curves(ax, series, line=len(series) > 1)
     ax.set_xlabel("U [m/s]")
     ax.set_ylabel("drag = −Fx (lab) [N]")
     ax.set_title("Stationary drag tare")
