@@ -137,3 +137,51 @@ def test_compile_shows_the_recipes_and_the_kernels_static_moment(tmp_path):
             f"{s_kernel:.4g} in the kernel") in done.stdout
     term = yaml.safe_load(out.read_text())["trials"][0]["axes"]["theta"]["passive"]["extra"][0]
     assert term["gain"] == pytest.approx(s_recipe) and term["virtual_gain"] == pytest.approx(s_kernel)
+
+
+@pytest.mark.parametrize("turns", [True, False])
+def test_payload_coupling_is_the_plants_rigid_body(turns):
+    """Each coefficient the kernel takes off is the simulator's payload load per unit of
+    the signal's acceleration, on the driving load (the lab's, or a turning sensor's own
+    frame), at angles where 1, cos and sin differ; a centre of mass off both axes."""
+    from cpsrecipe.coupling import PAYLOAD_TERMS, payload_coupling
+    from cpsrecipe.rig import AXES, LOAD_CHANNELS
+    from cpsrecipe.runtime.sim.plant import X_ACC, X_POS, payload_vector, sensor_load
+
+    rig = RIG.model_copy(update={
+        "payload": RIG.payload.model_copy(update={"centre_of_mass": (-0.007, 0.003, 0.1)}),
+        "sensor_mount": RIG.sensor_mount.model_copy(
+            update={"orientation": "turning" if turns else "fixed"})})
+    vec = payload_vector(rig)
+    checked = 0
+    for theta in (0.3, -1.1, 2.0):
+        c, s = math.cos(theta), math.sin(theta)
+        factor = {"1": 1.0, "cos(theta)": c, "sin(theta)": s}
+
+        def driving(acc_axis: str, frame: str) -> np.ndarray:
+            ps = np.zeros((4, 3))
+            ps[3, X_POS] = theta
+            ps[AXES.index(acc_axis), X_ACC] = 1.0
+            out, rest = np.zeros(6), np.zeros(6)
+            sensor_load(np.zeros(6), ps, vec, out)
+            ps[AXES.index(acc_axis), X_ACC] = 0.0
+            sensor_load(np.zeros(6), ps, vec, rest)
+            d = out - rest
+            if frame == "lab" and turns:   # the kernel's rotation back to the lab
+                d[0], d[1] = d[0] * c - d[1] * s, d[0] * s + d[1] * c
+            return d
+
+        for load in ("Fx", "Fy", "Mz"):
+            for frame in ("lab", "sensor"):
+                # the static moment's terms: theta'' on a force, x'' and y'' on Mz (the
+                # axis's own mass and a turning frame's share of the other's are m's)
+                for src in (("theta",) if load != "Mz" else ("X", "Y")):
+                    got = driving(src, frame)[LOAD_CHANNELS.index(load)]
+                    key = (load, "sensor" if frame == "sensor" and turns else "lab")
+                    terms = [f for (a, f) in PAYLOAD_TERMS[key] if a == src]
+                    want = sum(payload_coupling(rig, load, frame, src, "acceleration", f)
+                               * factor[f] for f in terms)
+                    assert got == pytest.approx(want, abs=1e-12), (theta, load, frame, src)
+                    assert got != 0.0
+                    checked += 1
+    assert checked == 3 * 2 * 4
