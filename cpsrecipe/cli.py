@@ -503,6 +503,23 @@ def report(results: Path = typer.Argument(..., help="results file (.h5)"),
         report_command(results, output, inertia=inertia, drag=drag, settings=settings)
 
 
+@app.command()
+@handles_errors
+def export(results: Path = typer.Argument(..., help="results file (.h5)"),
+           to: str = typer.Option(..., "--to", help="mat (MATLAB v5), netcdf (netCDF-4) or csv "
+                                                     "(a folder, one file per trial)"),
+           output: Optional[Path] = typer.Option(None, "-o", "--output",
+                                                 help="default: beside the results, .mat, .nc "
+                                                      "or <run>-csv/"),
+           force: bool = ForceOption):
+    """A results file as MATLAB, netCDF or CSV files: no HDF5 plugin needed to read them."""
+    from .export import export_command
+
+    with _reading_results(results, None, None):
+        out, n = export_command(results, to, output, force=force)
+    print(f"{out}: {n} trials ({to})")
+
+
 def _results_inputs(results: Path, inertia: Optional[Path], drag: Optional[Path]):
     return [("results file", results), ("inertia run", inertia), ("drag run", drag)]
 

@@ -1,0 +1,381 @@
+"""``cps export``: a results file as files that need no HDF5 plugin.
+
+The results file's datasets are Blosc-compressed (HDF5 filter 32001): without
+``hdf5plugin`` or ``HDF5_PLUGIN_PATH``, h5dump prints empty data and MATLAB cannot read
+them.  ``export`` rewrites one run, every trial with its time series, parameters and
+units, for the lab's other readers:
+
+- ``mat``: MATLAB v5 (zlib-compressed elements, MATLAB 7+), readable by ``load`` and by
+  ``scipy.io.loadmat``.  Not v7.3: that is HDF5 again, which ``loadmat`` cannot read.
+  One struct per trial, ``trial_<id>``: ``time``, ``Fx`` ... ``Mz``, ``X`` ... ``theta``
+  (each ``command``, ``measured``, ``velocity``, ``acceleration``, ``mode``),
+  ``params``, ``param_units``, ``units``, ``events``, ``piv`` and ``raw_volts`` where
+  recorded; and ``run``, the provenance (recipe text, rig file, seed, ...).
+- ``netcdf``: netCDF-4 (written by h5netcdf, gzip only), one group ``trial_<id>`` per
+  trial with the coordinate ``time``, a ``units`` attribute on every variable and the
+  parameters as group attributes ``param_<name>`` / ``param_<name>_units``; read with
+  ``xarray.open_dataset(FILE, group="trial_0000")``.
+- ``csv``: a folder with ``trials.csv`` (one row per trial: status, parameters) and
+  ``<id>.csv`` per trial (one row per control step), each header ``name [unit]``; events
+  and PIV triggers in ``<id>-events.csv`` / ``<id>-piv.csv``.  The 4 kHz raw volts are
+  left out (another rate): use mat or netcdf.
+
+Samples keep their stored type (float32; time float64): the values equal the HDF5
+file's, written out exactly (CSV: 9 significant digits for float32, float64 in its shortest
+exact form).
+Trials are read and written one at a time (memory: one trial).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import secrets
+import shutil
+from contextlib import suppress
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator, Optional
+
+import numpy as np
+
+from .errors import InputError, Location
+
+FORMATS = {"mat": ".mat", "netcdf": ".nc", "csv": "-csv"}
+LOAD_CHANNELS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+LOAD_UNITS = ("N", "N", "N", "N m", "N m", "N m")
+MARKER = "trials.csv"      # a folder cps export wrote holds this, with the line below
+MARKER_LINE = "# cps export"
+
+
+@dataclass
+class TrialExport:
+    """One trial as plain arrays: ``series`` share the time base ``series['time']``."""
+
+    id: str
+    status: str
+    exit_reason: str
+    repeat: int
+    label: str
+    params: dict[str, float]
+    param_units: dict[str, str]
+    series: dict[str, np.ndarray] = field(default_factory=dict)
+    units: dict[str, str] = field(default_factory=dict)
+    events: list[tuple[float, str, str, str]] = field(default_factory=list)
+    piv: dict[str, np.ndarray] = field(default_factory=dict)
+    raw_volts: Optional[np.ndarray] = None
+    raw_rate: float = 0.0
+
+
+def _unit(attrs: dict, default: str = "") -> str:
+    u = attrs.get("units", default)
+    return str(u) if u is not None else default
+
+
+def _trial(d: dict[str, Any], param_units: dict[str, str]) -> TrialExport:
+    ds, da = d["datasets"], d["dataset_attrs"]
+    t = TrialExport(d["id"], str(d["status"]), str(d["exit_reason"]), int(d["repeat"]),
+                    str(d["attrs"].get("label", "")), dict(d["params"]),
+                    {k: param_units.get(k, "SI") for k in d["params"]}, events=list(d["events"]))
+    t.series["time"], t.units["time"] = ds["time"], _unit(da.get("time", {}), "s")
+    load = ds.get("load")
+    if load is not None and load.ndim == 2 and load.shape[1] == 6:
+        for i, (name, unit) in enumerate(zip(LOAD_CHANNELS, LOAD_UNITS)):
+            t.series[name], t.units[name] = load[:, i], unit
+    for name in sorted(ds):
+        parts = name.split("/")
+        if parts[0] == "axes" and len(parts) == 3:
+            key = f"{parts[1]}_{parts[2]}"
+            t.series[key], t.units[key] = ds[name], _unit(da.get(name, {}))
+        elif parts[0] == "piv" and len(parts) == 2:
+            t.piv[parts[1]] = ds[name]
+    raw = ds.get("raw/volts")
+    if raw is not None and raw.size:
+        t.raw_volts, t.raw_rate = raw, float(da.get("raw/volts", {}).get("rate", 0.0))
+    return t
+
+
+def read_run(path: Path) -> tuple[dict[str, Any], Iterator[TrialExport]]:
+    """The run's provenance and an iterator over its trials (read with the store's reader,
+    which decodes Blosc through hdf5plugin)."""
+    from .analysis.columns import parameter_units
+    from .runtime.store import open_results, read_root_attrs, read_trial
+
+    root = read_root_attrs(path)
+    try:
+        tl = json.loads(str(root.get("trial_list", "{}")))
+    except ValueError:
+        tl = {}
+    params: dict[str, float] = {}
+    for t in tl.get("trials", []):
+        params.update({k: v for k, v in t.get("params", {}).items() if k not in params})
+    units = parameter_units(str(root.get("recipe", "")), tl.get("overrides", []), params)
+
+    def trials() -> Iterator[TrialExport]:
+        with open_results(path) as f:
+            ids = sorted(f["trials"])
+            for tid in ids:
+                yield _trial(read_trial(f, tid), units)
+
+    return root, trials()
+
+
+def _provenance(root: dict[str, Any], source: Path) -> dict[str, str]:
+    keys = ("recipe_name", "recipe_sha256", "created", "cps_version", "backend", "device",
+            "seed", "logging", "control_rate", "compression", "recipe", "rig")
+    return {"source": str(source), **{k: str(root[k]) for k in keys if k in root}}
+
+
+# --------------------------------------------------------------------------- MATLAB
+def _mat_struct(t: TrialExport) -> dict[str, Any]:
+    s: dict[str, Any] = {"id": t.id, "status": t.status, "exit_reason": t.exit_reason,
+                         "repeat": float(t.repeat), "label": t.label,
+                         "params": dict(t.params), "param_units": dict(t.param_units)}
+    units: dict[str, str] = {}
+    for name, data in t.series.items():
+        axis, _, quantity = name.partition("_")
+        if quantity and axis in ("X", "Y", "Z", "theta"):
+            s.setdefault(axis, {})[quantity] = data.reshape(-1, 1)
+        else:
+            s[name] = data.reshape(-1, 1)
+        units[name] = t.units[name]
+    s["units"] = units
+    ev = t.events
+    s["events"] = {"time": np.array([e[0] for e in ev], float).reshape(-1, 1),
+                   "state": np.array([e[1] for e in ev], dtype=object).reshape(-1, 1),
+                   "axis": np.array([e[2] for e in ev], dtype=object).reshape(-1, 1),
+                   "detail": np.array([e[3] for e in ev], dtype=object).reshape(-1, 1)}
+    if t.piv:
+        s["piv"] = {k: np.asarray(v).reshape(-1, 1) for k, v in t.piv.items()}
+    if t.raw_volts is not None:
+        s["raw_volts"], s["raw_rate"] = t.raw_volts, t.raw_rate
+        units["raw_volts"] = "V"
+    return s
+
+
+def write_mat(fh, root: dict[str, Any], trials: Iterator[TrialExport], source: Path) -> int:
+    """MATLAB v5 (compressed), one variable per trial, appended one by one."""
+    import scipy.io
+
+    n, ids = 0, []
+    for t in trials:
+        scipy.io.savemat(fh, {f"trial_{t.id}": _mat_struct(t)}, do_compression=True,
+                         long_field_names=True, oned_as="column")
+        ids.append(t.id)
+        n += 1
+    run = {**_provenance(root, source), "trial_ids": np.array(ids, dtype=object).reshape(-1, 1)}
+    scipy.io.savemat(fh, {"run": run}, do_compression=True, long_field_names=True)
+    return n
+
+
+# --------------------------------------------------------------------------- netCDF
+def write_netcdf(path: Path, root: dict[str, Any], trials: Iterator[TrialExport], source: Path) -> int:
+    """netCDF-4 through h5netcdf, gzip-compressed (a filter every netCDF reader has)."""
+    import h5netcdf
+    import h5py
+
+    comp = {"compression": "gzip", "compression_opts": 4, "shuffle": True}
+    n = 0
+    with h5netcdf.File(path, "w") as nc:
+        nc.attrs.update({k: v for k, v in _provenance(root, source).items()})
+        for t in trials:
+            g = nc.create_group(f"trial_{t.id}")
+            g.attrs.update({"id": t.id, "status": t.status, "exit_reason": t.exit_reason,
+                            "repeat": t.repeat, "label": t.label})
+            for k, v in t.params.items():
+                g.attrs[f"param_{k}"] = float(v)
+                g.attrs[f"param_{k}_units"] = t.param_units.get(k, "SI")
+            g.dimensions["time"] = len(t.series["time"])
+            for name, data in t.series.items():
+                v = g.create_variable(name, ("time",), data=data, **(comp if data.size else {}))
+                v.attrs["units"] = t.units[name]
+                if name.endswith("_mode"):
+                    v.attrs["flag_values"] = np.array([0, 1, 2], np.int8)
+                    v.attrs["flag_meanings"] = "locked active passive"
+            g.dimensions["event"] = len(t.events)
+            for i, (name, dtype) in enumerate((("event_time", float), ("event_state", str),
+                                               ("event_axis", str), ("event_detail", str))):
+                values = [e[i] for e in t.events]
+                if dtype is float:
+                    g.create_variable(name, ("event",), data=np.array(values, float)).attrs["units"] = "s"
+                else:
+                    g.create_variable(name, ("event",), dtype=h5py.string_dtype("utf-8"),
+                                      data=np.array(values, dtype=object))
+            for k, data in t.piv.items():
+                dim = f"piv_{k}"
+                g.dimensions[dim] = len(data)
+                g.create_variable(f"piv_{k}", (dim,), data=np.asarray(data)).attrs["units"] = \
+                    "s" if "time" in k else "m" if "position" in k else ""
+            if t.raw_volts is not None:
+                g.dimensions["raw_sample"], g.dimensions["channel"] = t.raw_volts.shape
+                v = g.create_variable("raw_volts", ("raw_sample", "channel"), data=t.raw_volts, **comp)
+                v.attrs.update({"units": "V", "rate": t.raw_rate, "channels": " ".join(LOAD_CHANNELS)})
+            n += 1
+    return n
+
+
+# --------------------------------------------------------------------------- CSV
+def _text(v: Any) -> str:
+    """A float64 in its shortest exact form (``repr``), '' for nan."""
+    if isinstance(v, (float, np.floating)):
+        return repr(float(v)) if np.isfinite(v) else ""
+    return str(v)
+
+
+def _columns(arrays: list[np.ndarray]) -> list[list[str]]:
+    """Text columns that read back to the same values: float32 to 9 significant digits
+    (enough to round-trip any float32), float64 in its shortest exact form."""
+    cols = []
+    for a in arrays:
+        if a.dtype == np.float32:
+            cols.append(["%.9g" % x if x == x else "" for x in a.tolist()])
+        elif a.dtype.kind == "f":
+            cols.append([repr(x) if x == x else "" for x in a.tolist()])
+        else:
+            cols.append([str(x) for x in a.tolist()])
+    return cols
+
+
+def _header(name: str, unit: str) -> str:
+    return f"{name} [{unit}]" if unit else name
+
+
+def write_csv(folder: Path, root: dict[str, Any], trials: Iterator[TrialExport], source: Path) -> int:
+    """``trials.csv`` and one ``<id>.csv`` per trial in ``folder`` (a new, empty folder)."""
+    rows, names, units = [], [], {}
+    for t in trials:
+        series = list(t.series)
+        with open(folder / f"{t.id}.csv", "w", newline="", encoding="utf-8") as fh:
+            w = csv.writer(fh, lineterminator="\n")
+            w.writerow([_header(s, t.units[s]) for s in series])
+            w.writerows(zip(*_columns([np.asarray(t.series[s]) for s in series])))
+        if t.events:
+            with open(folder / f"{t.id}-events.csv", "w", newline="", encoding="utf-8") as fh:
+                w = csv.writer(fh, lineterminator="\n")
+                w.writerow(["time [s]", "state", "axis", "detail"])
+                w.writerows((_text(float(e[0])), e[1], e[2], e[3]) for e in t.events)
+        if t.piv:
+            with open(folder / f"{t.id}-piv.csv", "w", newline="", encoding="utf-8") as fh:
+                w = csv.writer(fh, lineterminator="\n")
+                keys = list(t.piv)
+                w.writerow(keys)
+                w.writerows(zip(*_columns([np.asarray(t.piv[k]) for k in keys])))
+        rows.append(t)
+        names += [k for k in t.params if k not in names]
+        units.update(t.param_units)
+    with open(folder / MARKER, "w", newline="", encoding="utf-8") as fh:
+        fh.write(f"{MARKER_LINE} of {source} ({root.get('recipe_name', '')}); "
+                 f"one file <id>.csv per trial\n")
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(["id", "status", "exit_reason", "repeat", "label", "samples"] +
+                   [_header(k, "" if units.get(k) == "" else units.get(k, "SI")) for k in names])
+        for t in rows:
+            w.writerow([t.id, t.status, t.exit_reason, t.repeat, t.label, len(t.series["time"])] +
+                       [_text(float(t.params[k])) if k in t.params else "" for k in names])
+    return len(rows)
+
+
+# --------------------------------------------------------------------------- the command
+def default_output(results: Path, to: str) -> Path:
+    """``run.h5`` -> ``run.mat``, ``run.nc`` or the folder ``run-csv``."""
+    return results.with_name(results.stem + FORMATS[to]) if to != "csv" else \
+        results.with_name(results.stem + "-csv")
+
+
+def _check_folder(out: Path, force: Optional[bool], results: Path) -> bool:
+    """A CSV output folder: refused if it is the input's, or a file; an existing one is
+    replaced only when cps export made it (its ``trials.csv``) and with --force (or it is
+    the default name).  Returns whether it exists."""
+    from .outputs import refuse_inputs
+
+    def refuse(message):
+        return InputError(message, key="-o", location=Location(str(out)))
+
+    refuse_inputs(out, [("results file", results)])
+    if not out.parent.is_dir() and str(out.parent):
+        raise refuse("output folder's parent does not exist")
+    if not os.access(out.parent if str(out.parent) else Path("."), os.W_OK | os.X_OK):
+        raise refuse("output folder's parent is read-only")
+    if not os.path.lexists(out):
+        return False
+    if out.is_symlink() or not out.is_dir():
+        raise refuse("output exists and is not a folder (cps export --to csv writes a folder)")
+    if any(_same_file(p, results) for p in out.iterdir()):
+        raise refuse("output folder holds the results file, an input of this command")
+    mine = (out / MARKER).is_file() and (out / MARKER).read_text(encoding="utf-8",
+                                                                 errors="replace").startswith(MARKER_LINE)
+    if not mine:
+        raise refuse("output folder exists and was not written by cps export; it is not replaced")
+    if force is False:
+        raise refuse("output folder exists; give --force to replace it")
+    return True
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    from .outputs import same_file
+
+    return same_file(a, b)
+
+
+def export_command(results: Path, to: str, output: Optional[Path] = None,
+                   force: bool = False) -> tuple[Path, int]:
+    """``cps export``: write ``results`` as ``to`` (mat, netcdf, csv); returns (output,
+    trials).  Whole or not at all: written under a temporary name beside the output."""
+    from .outputs import check_output
+    from .runtime.store import ResultsError
+
+    if to not in FORMATS:
+        raise InputError(f"unknown format {to!r}; --to is one of {', '.join(FORMATS)}", key="--to")
+    out = Path(output) if output is not None else default_output(results, to)
+    forced: Optional[bool] = True if force else (False if output is not None else None)
+    if to != "csv" and out.suffix.lower() != FORMATS[to]:
+        raise InputError(f"a {to} export must end in {FORMATS[to]}", key="-o", location=Location(str(out)))
+    if not results.is_file():
+        raise InputError("no such results file", location=Location(str(results)))
+    if to == "csv":
+        replace = _check_folder(out, forced, results)
+    else:
+        check_output(out, force=forced, inputs=[("results file", results)])
+        replace = False
+    directory = out.parent if str(out.parent) else Path(".")
+    tmp = directory / f".{out.name}.{secrets.token_hex(4)}.tmp"
+    try:
+        root, trials = read_run(results)
+        if to == "mat":
+            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+            with os.fdopen(fd, "wb") as fh:
+                n = write_mat(fh, root, trials, results)
+                fh.flush()
+                os.fsync(fh.fileno())
+        elif to == "netcdf":
+            n = write_netcdf(tmp, root, trials, results)
+        else:
+            tmp.mkdir(0o777)
+            n = write_csv(tmp, root, trials, results)
+        if to == "csv" and replace:
+            old = directory / f".{out.name}.{secrets.token_hex(4)}.old"
+            os.rename(out, old)
+            os.rename(tmp, out)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, out)
+    except ResultsError as exc:
+        _remove(tmp)
+        raise InputError(str(exc).removeprefix(f"{results}: "), location=Location(str(results))) from None
+    except OSError as exc:
+        _remove(tmp)
+        raise InputError(f"cannot write the export: {exc.strerror or exc}", key="-o",
+                         location=Location(str(out))) from None
+    except BaseException:
+        _remove(tmp)
+        raise
+    return out, n
+
+
+def _remove(tmp: Path) -> None:
+    with suppress(OSError):
+        if tmp.is_dir() and not tmp.is_symlink():
+            shutil.rmtree(tmp)
+        else:
+            tmp.unlink()

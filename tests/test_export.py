@@ -1,0 +1,216 @@
+"""cps export: a sim run (Blosc-compressed) as MATLAB, netCDF and CSV, each read back by its
+own reader in a process that has no HDF5 plugin, and compared with the HDF5 original."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cpsrecipe.runtime.store import open_results, read_trial
+
+ROOT = Path(__file__).resolve().parents[1]
+CPS = str(Path(sys.executable).with_name("cps"))
+AXES = ("X", "Y", "Z", "theta")
+CHANNELS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
+
+
+def plugin_free_env() -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k != "HDF5_PLUGIN_PATH"}
+    env["HDF5_PLUGIN_PATH"] = str(Path(__file__).parent / "no-plugins-here")   # nothing to load
+    return env
+
+
+def read_back(script: str, *args: str) -> None:
+    """Run ``script`` in a fresh python without hdf5plugin; it must not import it either."""
+    code = textwrap.dedent(script) + textwrap.dedent("""
+        import sys
+        assert "hdf5plugin" not in sys.modules, "the reader imported hdf5plugin"
+    """)
+    done = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
+                          timeout=300, env=plugin_free_env(), cwd=str(Path(args[0]).parent))
+    assert done.returncode == 0, done.stderr
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory) -> Path:
+    """Two short passive-pitch trials on the sim, --log full (raw volts too)."""
+    d = tmp_path_factory.mktemp("export")
+    out = d / "ppv.h5"
+    done = subprocess.run([CPS, "run", str(ROOT / "recipes" / "passive-pitch-validation.yaml"),
+                           "--trials", "0,3", "--set", "trial.duration=8 / f", "--set",
+                           "trial.cycles=2", "--set", "trial.skip_cycles=1", "--log", "full",
+                           "-o", str(out)], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    return out
+
+
+def original(path: Path) -> dict[str, dict]:
+    with open_results(path) as f:
+        return {tid: read_trial(f, tid) for tid in sorted(f["trials"])}
+
+
+def test_the_original_needs_the_plugin(run):
+    """What the export is for: without hdf5plugin h5py cannot read the samples."""
+    code = """
+        import sys, h5py
+        with h5py.File(sys.argv[1], "r") as f:
+            try:
+                f["trials/0000/time"][()]
+            except OSError as e:
+                assert "filter" in str(e).lower() or "can't" in str(e).lower(), e
+            else:
+                raise SystemExit("read without the plugin")
+    """
+    read_back(code, str(run))
+
+
+def test_mat_reads_back_with_scipy(run):
+    done = subprocess.run([CPS, "export", str(run), "--to", "mat"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    mat = run.with_suffix(".mat")
+    assert done.stdout.strip() == f"{mat}: 2 trials (mat)"
+    read_back("""
+        import sys, numpy as np, scipy.io
+        m = scipy.io.loadmat(sys.argv[1], simplify_cells=True)
+        out = {}
+        for tid in ("0000", "0003"):
+            t = m["trial_" + tid]
+            out[tid + "/time"] = t["time"]
+            for c in ("Fx", "Fy", "Fz", "Mx", "My", "Mz"):
+                out[tid + "/" + c] = t[c]
+            for a in ("X", "Y", "Z", "theta"):
+                for q in ("command", "measured", "velocity", "acceleration", "mode"):
+                    out[f"{tid}/{a}_{q}"] = t[a][q]
+            out[tid + "/raw"] = t["raw_volts"]
+            out[tid + "/params"] = np.array([t["params"]["f_ratio"], t["params"]["h0"]])
+            assert t["units"]["theta_measured"] == "rad" and t["units"]["Fx"] == "N"
+            assert t["param_units"]["h0"] == "m" and t["status"] == "complete"
+            assert "RUNNING" in list(t["events"]["state"])
+        assert "passive-pitch-validation" in m["run"]["recipe"] and m["run"]["seed"] == "0"
+        np.savez(sys.argv[2], **out)
+    """, str(mat), str(run.parent / "mat.npz"))
+    _compare(run, np.load(run.parent / "mat.npz"))
+
+
+def test_netcdf_reads_back_with_xarray(run):
+    pytest.importorskip("xarray")
+    pytest.importorskip("h5netcdf")
+    nc = run.parent / "ppv-export.nc"
+    done = subprocess.run([CPS, "export", str(run), "--to", "netcdf", "-o", str(nc)],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    read_back("""
+        import sys, numpy as np, xarray as xr
+        out = {}
+        for tid in ("0000", "0003"):
+            ds = xr.open_dataset(sys.argv[1], group="trial_" + tid, engine="h5netcdf",
+                                 mask_and_scale=False)
+            assert ds["time"].dims == ("time",) and "time" in ds.coords
+            out[tid + "/time"] = ds["time"].values
+            for c in ("Fx", "Fy", "Fz", "Mx", "My", "Mz"):
+                out[tid + "/" + c] = ds[c].values
+                assert ds[c].attrs["units"] in ("N", "N m")
+            for a in ("X", "Y", "Z", "theta"):
+                for q in ("command", "measured", "velocity", "acceleration", "mode"):
+                    out[f"{tid}/{a}_{q}"] = ds[f"{a}_{q}"].values
+            out[tid + "/raw"] = ds["raw_volts"].values
+            out[tid + "/params"] = np.array([ds.attrs["param_f_ratio"], ds.attrs["param_h0"]])
+            assert ds.attrs["param_h0_units"] == "m" and ds["theta_measured"].attrs["units"] == "rad"
+            assert ds.attrs["status"] == "complete"
+        np.savez(sys.argv[2], **out)
+    """, str(nc), str(run.parent / "nc.npz"))
+    _compare(run, np.load(run.parent / "nc.npz"))
+    try:  # the netCDF C library too, when installed: the file is netCDF-4, not just HDF5
+        import netCDF4  # noqa: F401
+    except ImportError:
+        return
+    read_back("""
+        import sys, netCDF4
+        with netCDF4.Dataset(sys.argv[1]) as nc:
+            g = nc.groups["trial_0003"]
+            assert g.variables["theta_measured"].units == "rad" and len(g.dimensions["time"]) > 1000
+    """, str(nc))
+
+
+def test_csv_reads_back_with_the_csv_module(run):
+    done = subprocess.run([CPS, "export", str(run), "--to", "csv"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    folder = run.with_name("ppv-csv")
+    read_back("""
+        import csv, sys, numpy as np
+        folder = sys.argv[1]
+        out = {}
+        with open(folder + "/trials.csv") as fh:
+            assert fh.readline().startswith("# cps export")
+            trials = list(csv.DictReader(fh))
+        assert [t["id"] for t in trials] == ["0000", "0003"]
+        for t in trials:
+            tid = t["id"]
+            with open(f"{folder}/{tid}.csv") as fh:
+                rows = list(csv.reader(fh))
+            head, cols = rows[0], list(zip(*rows[1:]))
+            assert head[0] == "time [s]" and "theta_measured [rad]" in head and "Mz [N m]" in head
+            name = [h.split(" [")[0] for h in head]
+            for n, c in zip(name, cols):
+                out[f"{tid}/{n}"] = np.array(c, dtype=float)
+            out[tid + "/params"] = np.array([float(t["f_ratio"]), float(t["h0 [m]"])])
+        np.savez(sys.argv[2], **out)
+    """, str(folder), str(run.parent / "csv.npz"))
+    _compare(run, np.load(run.parent / "csv.npz"), raw=False)
+
+
+def _compare(run: Path, got, raw: bool = True) -> None:
+    """Every exported series equals the HDF5 file's, value for value."""
+    for tid, d in original(run).items():
+        ds = d["datasets"]
+        np.testing.assert_array_equal(got[f"{tid}/time"], ds["time"])
+        for i, c in enumerate(CHANNELS):
+            np.testing.assert_array_equal(np.asarray(got[f"{tid}/{c}"], np.float32), ds["load"][:, i])
+        for a in AXES:
+            for q in ("command", "measured", "velocity", "acceleration", "mode"):
+                want = ds[f"axes/{a}/{q}"]
+                np.testing.assert_array_equal(np.asarray(got[f"{tid}/{a}_{q}"]).astype(want.dtype), want)
+        if raw:
+            assert ds["raw/volts"].size > 0
+            np.testing.assert_array_equal(got[f"{tid}/raw"], ds["raw/volts"])
+        np.testing.assert_allclose(got[f"{tid}/params"], [d["params"]["f_ratio"], d["params"]["h0"]],
+                                   rtol=1e-15)
+
+
+def test_refusals(run, tmp_path):
+    def export(*argv):
+        return subprocess.run([CPS, "export", *map(str, argv)], capture_output=True, text=True)
+
+    target = tmp_path / "a.mat"
+    assert export(run, "--to", "mat", "-o", target).returncode == 0
+    before = target.read_bytes()
+    again = export(run, "--to", "mat", "-o", target)
+    assert again.returncode == 2 and "exists; give --force" in again.stderr.splitlines()[0]
+    assert target.read_bytes() == before
+    assert export(run, "--to", "mat", "-o", target, "--force").returncode == 0
+    onto = export(run, "--to", "mat", "-o", run)
+    assert onto.returncode == 2 and "must end in .mat" in onto.stderr
+    (tmp_path / "link.nc").symlink_to(run)
+    onto = export(run, "--to", "netcdf", "-o", tmp_path / "link.nc", "--force")
+    assert onto.returncode == 2 and "an input of this command" in onto.stderr
+    bad = export(run, "--to", "xlsx")
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1 and "mat, netcdf, csv" in bad.stderr
+    missing = export(tmp_path / "none.h5", "--to", "csv")
+    assert missing.returncode == 2 and "no such results file" in missing.stderr
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("keep")
+    kept = export(run, "--to", "csv", "-o", mine, "--force")
+    assert kept.returncode == 2 and "not written by cps export" in kept.stderr
+    assert (mine / "notes.txt").read_text() == "keep"
+    folder = tmp_path / "csv"
+    assert export(run, "--to", "csv", "-o", folder).returncode == 0
+    assert export(run, "--to", "csv", "-o", folder).returncode == 2
+    assert export(run, "--to", "csv", "-o", folder, "--force").returncode == 0
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []   # no temporaries
