@@ -59,6 +59,9 @@ axes:
   theta:
     # I theta'' = M_p - kappa theta + S h'' cos(theta) (section 3.2); the paper's equation
     # has no damping term and the rig has no appreciable mechanical damping (section 2.2).
+    # I and S are the whole foil's (effective): the kernel takes the payload's own inertia
+    # and static moment off (the rig file's 0.8 kg, 7 mm aft: S 1.43e-2 -> 8.73e-3 kg m in
+    # the kernel; cps compile prints both; docs/stability.md section 1).
     # No force filter: section 2.4 applies the 10 Hz Butterworth only "when required" and
     # section 3.2 does not say it was.
     passive:

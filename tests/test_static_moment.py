@@ -185,3 +185,26 @@ def test_payload_coupling_is_the_plants_rigid_body(turns):
                     assert got != 0.0
                     checked += 1
     assert checked == 3 * 2 * 4
+
+
+def test_an_older_trial_list_takes_the_payloads_static_moment_off():
+    """A trial list written before virtual_gain was recorded runs with the term's gain
+    less the payload's own, as the compiler now records it (sim and daq share the plan)."""
+    from cpsrecipe.compiler import compile_recipe
+    from cpsrecipe.loading import validate
+    from cpsrecipe.recipe import Recipe
+    from cpsrecipe.runtime import kernel as K
+    from cpsrecipe.runtime.plan import trial_plan
+    from cpsrecipe.trials import Trial
+    from cpsrecipe.yamlsource import SourceMap
+    import yaml
+
+    data = yaml.safe_load(RECIPE)
+    trial = compile_recipe(validate(Recipe, data, SourceMap(), attach_source=True), RIG).trials[0]
+    want = S + RIG.payload.mass * RIG.payload.centre_of_mass[0]     # 1.4e-2 - 5.6e-3
+    assert trial_plan(trial, RIG).extra[3, 0, K.E_GAIN] == pytest.approx(want, rel=1e-12)
+    old = trial.model_dump(mode="json")
+    del old["axes"]["theta"]["passive"]["extra"][0]["virtual_gain"]
+    older = Trial.model_validate(old)
+    assert older.axes["theta"].passive.extra[0].virtual_gain is None
+    assert trial_plan(older, RIG).extra[3, 0, K.E_GAIN] == pytest.approx(want, rel=1e-12)
