@@ -7,7 +7,9 @@ milliseconds those took is the machine's).  Run by ``benchmarks/run.py``; alone:
 prints one JSON object: per way of stopping a run (``cps estop``, Ctrl-C, the latched
 ESTOP file) the time from the request to the outputs held, to the loop seeing it and to
 the brake (p50/max over the runs, ms), and the time ``fire()`` of the PIV trigger takes
-(it must not wait for the Teensy's answer, us).
+(it must not wait for the Teensy's answer, us).  ``--steps`` prints only the loop's own
+step timing instead: the compute time of a control step, its lateness and the
+sample->command latency (p50/p99/max over each run's steps, us) of an active-Z trial.
 """
 
 from __future__ import annotations
@@ -23,7 +25,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))   # the shared helpers
 
-from helpers.emulated_runs import STOPS, make_project, stop_latency  # noqa: E402
+from helpers.emulated_runs import (HEAVE_Z, STOPS, first_trial, make_project, run,  # noqa: E402
+                                   stop_latency)
 from helpers.teensy_emulator import TeensyEmulator  # noqa: E402
 
 
@@ -65,10 +68,31 @@ def trigger_figures(n: int = 50) -> dict:
     return {"fire": spread(took, 1e6, runs=False), "unit": "us", "fires": n}
 
 
+def step_figures(reps: int) -> dict:
+    """The loop's step timing over ``reps`` runs of HEAVE_Z (the trial's ``timing_*``)."""
+    keys = [f"{what}_{q}_s" for what in ("step", "lateness", "latency")
+            for q in ("p50", "p99", "max")]
+    runs = []
+    with tempfile.TemporaryDirectory() as d:
+        project = make_project(Path(d))
+        for i in range(reps):
+            rep, _, _ = run(project, HEAVE_Z, name=f"steps{i}")   # the runner closes it
+            attrs = first_trial(rep.path)["attrs"]
+            runs.append({k: float(attrs[f"timing_{k}"]) for k in keys + ["steps"]})
+    out = {k.removesuffix("_s"): spread([r[k] for r in runs], 1e6) for k in keys}
+    out["steps_per_run"] = int(runs[0]["steps"])
+    out["unit"] = "us (per run: that run's p50/p99/max over its steps)"
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reps", type=int, default=5, help="runs per way of stopping")
+    ap.add_argument("--steps", action="store_true", help="only the loop's step timing")
     args = ap.parse_args()
+    if args.steps:
+        print(json.dumps({"steps": step_figures(args.reps)}))
+        return
     print(json.dumps({"estop": estop_figures(args.reps), "trigger": trigger_figures()}))
 
 

@@ -22,11 +22,20 @@ app = typer.Typer(add_completion=False, no_args_is_help=True,
                   pretty_exceptions_enable=False)
 
 EXIT_OK, EXIT_INTERNAL, EXIT_INPUT = 0, 1, 2
-_state = {"debug": False}
 
 
 def _err(text: str) -> None:
     sys.stderr.write(text.rstrip("\n") + "\n")
+
+
+def _debug() -> bool:
+    """``--debug`` of this command line (click's context object; False when a command is
+    called as a function)."""
+    import click
+
+    ctx = click.get_current_context(silent=True)
+    obj = ctx.find_root().obj if ctx is not None else None
+    return bool(obj and obj.get("debug"))
 
 
 def handles_errors(fn):
@@ -45,7 +54,7 @@ def handles_errors(fn):
             _err("interrupted")
             raise typer.Exit(130)
         except Exception as exc:  # noqa: BLE001 - the last line of defence
-            if _state["debug"]:
+            if _debug():
                 raise
             _err(f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for the traceback)")
             raise typer.Exit(EXIT_INTERNAL)
@@ -54,8 +63,9 @@ def handles_errors(fn):
 
 
 @app.callback()
-def _main(debug: bool = typer.Option(False, "--debug", help="show tracebacks of internal errors")):
-    _state["debug"] = debug
+def _main(ctx: typer.Context,
+          debug: bool = typer.Option(False, "--debug", help="show tracebacks of internal errors")):
+    ctx.obj = {"debug": debug}
 
 
 SetOption = typer.Option(None, "--set", help="override KEY=VALUE by dotted path (repeatable)")
@@ -230,10 +240,10 @@ def run(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml
 
         raise InputError("the results file must end in .h5", key="-o",
                          location=Location(str(output)))
-    if backend is not None and backend not in ("sim", "daq"):
-        from .runtime.backend import get_backend
+    from .runtime.backend import capabilities
 
-        get_backend(backend)  # the registry names it (and may know more backends)
+    if backend is not None:
+        capabilities(backend)  # the registry names it (and may know more), nothing imported
     check_seed(seed)
     if scheduler is not None:
         from .runtime.parallel import check_scheduler
@@ -244,7 +254,8 @@ def run(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml
 
         workers = capped_workers(workers, oversubscribe, _err)
     pool = None
-    if backend in (None, "sim") and resume is None and (workers > 1 or scheduler is not None):
+    if capabilities(backend or "sim").parallel_safe and resume is None and \
+            (workers > 1 or scheduler is not None):
         from .runtime.parallel import make_pool
 
         pool = make_pool(workers, scheduler)  # first: the workers start up while we compile
@@ -307,9 +318,12 @@ def _run(source, backend, device, trials, set_, output, seed, resume, workers, s
             raise InputError(f"trial {unknown[0]} does not exist (the list has "
                              f"{len(src.trials.trials)} trials, 0-{len(src.trials.trials) - 1})",
                              key="--trials")
-    if backend == "daq":  # the real rig (NI device, default from the wiring) or the emulated rig
+    from .runtime.backend import capabilities
+
+    on_rig = capabilities(backend).drives_rig
+    if on_rig:  # the real rig (NI device, default from the wiring) or the emulated rig
         device = device or src.rig.wiring.device
-    if backend == "daq" and device == "emulated":  # no NI driver to check first: refuse a
+    if on_rig and device == "emulated":  # no NI driver to check first: refuse a
         from .runtime.daq.drive_ranges import check_drive_ranges  # bad input before numba
 
         check_drive_ranges(src.trials.command_ranges, src.rig, drive_ranges, emulated=True)
@@ -323,7 +337,7 @@ def _run(source, backend, device, trials, set_, output, seed, resume, workers, s
                        resume=resume, select=selection, workers=workers, scheduler=scheduler,
                        log=log, rerun_broken=rerun_broken)
     opening = check_run(src, **run_options)  # envelope, resume: all before anything is written
-    if backend == "daq":
+    if on_rig:
         from .runtime.daq.backend import preflight
 
         _latched_estops(Path("results"), control_dir)
@@ -342,12 +356,12 @@ def _run(source, backend, device, trials, set_, output, seed, resume, workers, s
                  f"saved (no {report.path} left behind)")
             raise typer.Exit(EXIT_STOPPED)
         finish = f"cps run {source} --resume {report.path}"
-        if backend == "daq":
-            finish += f" --backend daq --device {device}" + "".join(
+        if on_rig:
+            finish += f" --backend {backend} --device {device}" + "".join(
                 f" --drive-ranges {a}={n}" for a, n in src.trials.command_ranges.items())
         from .runtime.daq.backend import control_paths
 
-        latched = backend == "daq" and control_paths(control_dir)[0].exists()
+        latched = on_rig and control_paths(control_dir)[0].exists()
         clear = f"cps estop --clear --dir {control_dir}, then " if latched else ""
         _err(f"run stopped: {report.stopped.reason}; data saved in {report.path}; "
              f"finish it with: {clear}{finish}")
@@ -503,23 +517,6 @@ def report(results: Path = typer.Argument(..., help="results file (.h5)"),
         report_command(results, output, inertia=inertia, drag=drag, settings=settings)
 
 
-@app.command()
-@handles_errors
-def export(results: Path = typer.Argument(..., help="results file (.h5)"),
-           to: str = typer.Option(..., "--to", help="mat (MATLAB v5), netcdf (netCDF-4) or csv "
-                                                     "(a folder, one file per trial)"),
-           output: Optional[Path] = typer.Option(None, "-o", "--output",
-                                                 help="default: beside the results, .mat, .nc "
-                                                      "or <run>-csv/"),
-           force: bool = ForceOption):
-    """A results file as MATLAB, netCDF or CSV files: no HDF5 plugin needed to read them."""
-    from .export import export_command
-
-    with _reading_results(results, None, None):
-        out, n = export_command(results, to, output, force=force)
-    print(f"{out}: {n} trials ({to})")
-
-
 def _results_inputs(results: Path, inertia: Optional[Path], drag: Optional[Path]):
     return [("results file", results), ("inertia run", inertia), ("drag run", drag)]
 
@@ -580,7 +577,10 @@ def verify(results: Path = typer.Argument(..., help="results file (.h5)")):
     print(verify_command(results))
 
 
-def main() -> None:  # console-script entry point
+def main() -> None:  # console-script entry point (``python -m cpsrecipe.cli``; cps: entry.py)
+    from .runtime.process import configure
+
+    configure()
     try:
         app()
     except SystemExit:

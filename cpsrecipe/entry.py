@@ -1,4 +1,5 @@
-"""The ``cps`` executable.  For a local parallel sweep (``cps run ... --workers N``)
+"""The ``cps`` executable.  It sets the process up first (``runtime.process.configure``:
+before numpy and numba load); for a local parallel sweep (``cps run ... --workers N``)
 it starts the workers' fork server (``runtime.forkserver``) before anything else
 is imported -- the CLI's own imports take 0.2 s -- then runs the CLI."""
 
@@ -21,15 +22,21 @@ def _option(args: list[str], name: str) -> str | None:
 def local_sweep(args: list[str]) -> bool:
     """Does this command line ask for ``cps run`` on more than one local worker?  (A guess
     made before parsing: a wrong one only starts a fork server that is never used.)"""
+    from .runtime.capabilities import BUILTIN
+
     if not args or args[0] != "run" or _option(args, "--scheduler") is not None:
         return False
-    if (_option(args, "--backend") or "sim") != "sim":
+    can = BUILTIN.get(_option(args, "--backend") or "sim")
+    if can is None or not can.parallel_safe:
         return False
     workers = _option(args, "--workers")
     return workers is not None and workers.isdigit() and int(workers) > 1
 
 
 def main() -> None:
+    from .runtime.process import configure
+
+    configure()  # the workers' fork server inherits it
     if local_sweep(sys.argv[1:]):
         from .runtime import forkserver
 

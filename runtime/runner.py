@@ -19,7 +19,7 @@ import numpy as np
 
 from .. import __version__
 from ..rig import AXES, LOAD_CHANNELS, Rig
-from .backend import make_backend
+from .backend import capabilities, make_backend
 from .source import RunSource, is_trial_list, run_source  # noqa: F401 (re-exported)
 from .store import (STORE_DTYPE, PlacedPart, ResultsError, RunState, RunWriter, TrialPart,
                     TrialRecord)
@@ -70,10 +70,11 @@ LOG_LEVELS = ("full", "control")
 
 
 def log_level(log: str, backend: str) -> str:
-    """``auto``: everything on the rig (``full``); the sim skips the 4 kHz raw volts
-    and the pulse frequencies (``control``), which it can regenerate from the seed."""
+    """``auto``: the backend's declared default -- everything on the rig (``full``); the
+    sim skips the 4 kHz raw volts and the pulse frequencies (``control``), which it can
+    regenerate from the seed."""
     if log == "auto":
-        return "full" if backend == "daq" else "control"
+        return capabilities(backend).default_log
     if log not in LOG_LEVELS:
         from ..errors import InputError
 
@@ -159,7 +160,7 @@ class Opening:
 
     @property
     def durable(self) -> bool:  # fsync on the rig; the sim's trials are regenerable
-        return self.backend != "sim"
+        return capabilities(self.backend).durable
 
     def open(self) -> tuple[RunWriter, set[str]]:
         """The writer, and the trials complete already (a resume)."""
@@ -233,13 +234,12 @@ def check_run(src: RunSource, *, backend: str = "sim", device: Optional[str] = N
     ``src.rig`` (unless the compiler checked them), and a resume against what its file
     records (``seed``/``log`` None: the file's; given, they must equal it)."""
     from ..errors import InputError
-    from .backend import get_backend
     from .integrity import check_envelope
 
-    get_backend(backend)  # an unknown name: InputError before anything is written
-    if (workers > 1 or scheduler is not None) and backend != "sim":
-        raise InputError("--workers and --scheduler run simulations; the daq backend runs on "
-                         "the rig's PC one trial at a time", key="--workers")
+    can = capabilities(backend)  # an unknown name: InputError before anything is written
+    if (workers > 1 or scheduler is not None) and not can.parallel_safe:
+        raise InputError(f"--workers and --scheduler run simulations; the {backend} backend "
+                         f"runs on the rig's PC one trial at a time", key="--workers")
     trials = [t for t in src.trials.trials if select is None or t.index in select]
     if not src.envelope_checked:
         check_envelope(trials, src.rig, src.origin)

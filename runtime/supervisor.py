@@ -20,7 +20,8 @@ import numpy as np
 from ..rig import AXES, LOAD_CHANNELS, Rig
 from ..trials import Trial
 from . import kernel as K
-from .backend import Backend, Segment
+from .backend import Backend
+from .segment import Segment
 from .plan import JUMP_MARGIN, hold_plan, move_plan, rig_arrays, trial_plan
 
 CALIBRATE_SECONDS = 1.0
@@ -113,7 +114,7 @@ def move_to_start(run: Run) -> State:
                               stop=run.stop_requested)
         if seg.status != K.OK:
             reason = describe_status(seg.status, trial, rig=run.rig,
-                                     state=run.backend.controller.state, segment=seg)
+                                     state=run.backend.controller_state(), segment=seg)
             interrupted = seg.status == K.INTERRUPTED
             run.stopped = RunStopped(State.ESTOP if interrupted else State.FAULT, reason)
             run.backend.safe_stop(reason)
@@ -159,7 +160,7 @@ def running(run: Run) -> State:
     next_state = State.SAVE
     if seg.status != K.OK:
         reason = describe_status(seg.status, trial, rig=run.rig,
-                                 state=run.backend.controller.state, segment=seg)
+                                 state=run.backend.controller_state(), segment=seg)
         if seg.status == K.INTERRUPTED:
             status = "aborted"
             run.stopped = RunStopped(State.ESTOP, reason)
@@ -214,7 +215,8 @@ def describe_status(status: int, trial: Trial, *, rig: Optional[Rig] = None,
                     state: Optional[np.ndarray] = None, segment: Optional[Segment] = None) -> str:
     """The exit_reason text for a kernel/backend status code.  With the rig, the
     controller state after the faulting step and the segment, a measured-position
-    fault names its error and limit and a non-finite reading its channel."""
+    fault names its error and limit and a non-finite reading its channel; a backend's
+    own fault (a DAQ error, a stall...) reads the text the segment carries."""
     if status == K.INTERRUPTED:
         return "interrupted (Ctrl-C or e-stop)"
     if K.PASSIVE_LIMIT <= status < K.PASSIVE_LIMIT + 4:
@@ -237,7 +239,8 @@ def describe_status(status: int, trial: Trial, *, rig: Optional[Rig] = None,
             return _measured_fault(status - base, base, trial, rig, state)
     from .daq.status import describe as daq_describe  # DAQ errors, stalls, late steps, brake
 
-    return daq_describe(status) or f"fault status {status}"
+    return daq_describe(status, segment.detail if segment is not None else "") or \
+        f"fault status {status}"
 
 
 def _measured_fault(i: int, base: int, trial: Trial, rig: Optional[Rig],

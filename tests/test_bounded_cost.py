@@ -116,7 +116,7 @@ def test_the_budget_counts_the_arrays_the_runtime_allocates():
     assert plan_bytes == plan.n * budget.PLAN_BYTES
     sim = SimBackend(RIG, ROOT / "recipes" / "rigs", noise=False)
     sim.home()
-    seg = sim.run(plan, record=True, volts=True)
+    seg = sim.run(plan, record=True)   # raw_volts: the default
     recorded = sum(a.nbytes for a in seg.data.values()) + seg.steps * 8  # + time, float64
     per_step = budget.bytes_per_step(RATE, RIG.ft_sensor.rate)
     assert plan_bytes + recorded == seg.steps * per_step

@@ -249,7 +249,7 @@ def test_daq_errors_become_a_fault_with_the_driver_text(fake, tmp_path, code, st
         assert seg.status == status
         assert seg.steps == 10 and seg.data["load"].shape == (10, 6)   # everything before it
         assert str(code) in seg.timing["exit_detail"]
-        assert "no longer available" in S.describe(status)
+        assert "no longer available" in S.describe(status, seg.detail)
     finally:
         be.close()
     assert fake.named("write_digital_lines")[-1][2] is False          # brake engaged

@@ -70,8 +70,10 @@ def assert_fault(rec: dict, trial, code: int, text: str, status: str = "faulted"
     assert rec["status"] == status, rec["exit_reason"]
     detail = rec["attrs"].get("timing_exit_detail", "")
     assert text in detail, detail
-    # the supervisor's text for the code: the daq detail once describe_status has the daq hook
-    assert rec["exit_reason"] == describe_status(code, trial)
+    # the supervisor's text for the code with the detail this fault carried (Segment.detail),
+    # the backend's own description of it, said once
+    assert rec["exit_reason"] == detail and detail.startswith(S.TEXT[code] + ": "), detail
+    assert rec["exit_reason"].count(S.TEXT[code]) == 1, rec["exit_reason"]
 
 
 def assert_kept(rec: dict, steps_min: int, steps_max: int) -> int:
@@ -97,6 +99,20 @@ def test_daq_timeout(project):
     assert_fault(rec, trials[0], S.DAQ_TIMEOUT, "-200284")
     assert_kept(rec, 450, 700)
     assert rep.stopped is not None and "DAQ" in rep.stopped.reason or rep.stopped.reason.startswith("fault")
+    assert_safe(be)
+
+
+def test_a_timeout_in_hold_is_said_once(project):
+    """A read timeout while HOLD settles the rig ends the trial before its first sample;
+    its text travels with the fault to the trial's exit_reason, said once (it read
+    "DAQ read timed out: DAQ read timed out: ..." when HOLD passed on its description)."""
+    rep, be, trials = run(project, PITCH, faults={"ai_timeout": {"at": 0.05, "in": "hold"}})
+    rec = first_trial(rep.path)
+    reason = rec["exit_reason"]
+    assert rec["status"] == "faulted" and len(rec["datasets"]["time"]) == 0, reason
+    assert reason.startswith("DAQ read timed out: emulated DAQmx error -200284: "), reason
+    assert reason.count("timed out") == 1 and reason == rec["attrs"]["timing_exit_detail"]
+    assert rep.stopped is not None and rep.stopped.reason == reason
     assert_safe(be)
 
 

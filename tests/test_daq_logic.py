@@ -201,9 +201,10 @@ def test_brake_logic():
 # --- status text and timing summary ------------------------------------------------------------
 def test_describe():
     assert S.describe(10) is None and S.describe(40) is None
-    S.record(S.DAQ_ERROR, "reading the F/T sensor: DAQmx error -200279:\n  buffer overwritten")
-    assert S.describe(S.DAQ_ERROR) == ("DAQ error: reading the F/T sensor: DAQmx error -200279: "
-                                       "buffer overwritten")
+    detail = "reading the F/T sensor: DAQmx error -200279:\n  buffer overwritten"
+    assert S.describe(S.DAQ_ERROR, detail) == ("DAQ error: reading the F/T sensor: DAQmx error "
+                                               "-200279: buffer overwritten")
+    assert S.describe(S.DAQ_ERROR) == "DAQ error"      # no occurrence's text kept anywhere
     assert S.describe(S.LOOP_STALL).startswith("control loop stalled")
 
 

@@ -34,25 +34,3 @@ def test_settle_for_run_moves_start_up_objects_out_of_the_collectors_way():
         assert new() is None
     finally:
         gc.unfreeze()
-
-
-def test_numba_caches_in_the_folder_named_after_the_runtime_sources(tmp_path):
-    """cpsrecipe.runtime points numba's cache at a folder hashed from its sources, whether
-    numba is imported after it (via the environment: the runtime does not import numba)
-    or before (via numba's config); a user's own NUMBA_CACHE_DIR wins."""
-    import os
-    import subprocess
-    import sys
-
-    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
-    show = "import numba; print(numba.config.CACHE_DIR); import cpsrecipe.runtime as r; print(r._cache_dir())"
-    after = "import sys, cpsrecipe.runtime as r; assert 'numba' not in sys.modules; " + show
-    before = "import numba, cpsrecipe.runtime; " + show
-    for code in (after, before):
-        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                             check=True, cwd=tmp_path).stdout.split()
-        assert out[0] == out[1] and "/cps/numba/" in out[0], out
-    mine = subprocess.run([sys.executable, "-c", after.replace("print(r._cache_dir())", "")],
-                          env={**env, "NUMBA_CACHE_DIR": "/tmp/mine"}, capture_output=True,
-                          text=True, check=True, cwd=tmp_path).stdout.split()
-    assert mine == ["/tmp/mine"]

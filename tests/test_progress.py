@@ -56,7 +56,8 @@ def test_cold_cache_is_seen_and_said(tmp_path):
     """With an empty numba cache folder the run's kernels are reported as to be compiled
     (what ``cps run`` announces before compiling); with the cache the run above filled,
     nothing is."""
-    code = ("from cpsrecipe.runtime.progress import cold_cache; "
+    code = ("from cpsrecipe.runtime.process import configure; configure(); "  # as cps does
+            "from cpsrecipe.runtime.progress import cold_cache; "
             "print(cold_cache('sim', 'sim')); print(cold_cache('daq', 'emulated'))")
     cold = subprocess.run([sys.executable, "-P", "-c", code], cwd=tmp_path, capture_output=True,
                           text=True, check=True,

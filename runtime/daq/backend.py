@@ -40,7 +40,7 @@ import sys
 import threading
 import time
 from pathlib import Path
-from typing import Callable, Optional
+from typing import Callable, ClassVar, Optional
 
 import numpy as np
 
@@ -48,15 +48,17 @@ from ...errors import InputError
 from ...rig import AXES, Rig
 from ...trials import Trial
 from .. import kernel as K
-from ..backend import Segment
 from ..calibration import calibration_matrix
+from ..capabilities import DAQ, Capabilities
 from ..controller import Controller
 from ..plan import StepPlan, hold_plan, rig_arrays
 from ..realtime import (RealtimeContext, StepTiming, Watchdog, format_summary, lock_memory,
                         unlock_memory)
+from ..segment import Segment, SegmentKind
 from . import status as S
 from .hardware import (BrakeLogic, EncoderScale, HardwareError, RigFault, TriggerError,
                        coerce_counter_hz, frequency_of)
+from .steps import PivPulses, Recording, SegmentEnd, kernel_detail
 from .wiring import require_wiring
 
 Z, THETA = 2, 3
@@ -91,13 +93,17 @@ def preflight(rig: Rig, device: str, control_dir: Optional[Path] = None):
 
 class DaqBackend:
     name = "daq"
+    capabilities: ClassVar[Capabilities] = DAQ
 
     def __init__(self, rig: Rig, rig_dir: Path | str = ".", *, seed: int = 0, device: str = "",
                  control_dir: Optional[Path | str] = None, faults: Optional[dict] = None,
                  max_late_steps: int = 50, stall_timeout: float = 0.05,
                  read_timeout: float = 0.1, realtime: bool = True, settle: float = 0.2,
-                 report: Optional[Callable[[str], None]] = None, **_ignored):
+                 raw_volts: bool = True, report: Optional[Callable[[str], None]] = None):
+        """``raw_volts=False`` (``--log control``): a trial's segment leaves out the raw
+        volts (kept for the tare and on a fault); ``seed`` seeds the emulated rig."""
         self.rig = rig
+        self.raw_volts = bool(raw_volts)
         self.device = rig.wiring.device if device in ("", "daq", None) else device
         self.emulated = self.device == "emulated"
         self.control_dir = Path(control_dir) if control_dir is not None else None
@@ -261,6 +267,9 @@ class DaqBackend:
     def positions(self) -> np.ndarray:
         return self.commands.copy()
 
+    def controller_state(self) -> np.ndarray:
+        return self.controller.state
+
     def home(self) -> None:
         """The drives home themselves when enabled (ClearPath): each axis is at its home
         position; start the pulse trains there, engage the brake, zero the encoders."""
@@ -279,7 +288,7 @@ class DaqBackend:
         seg = self.run(hold_plan(self.rig, np.asarray(positions, dtype=float), self.settle),
                        record=False, kind="hold")
         if seg.status != K.OK and seg.status != K.INTERRUPTED:
-            self.pending = (seg.status, S.describe(seg.status) or "")
+            self.pending = (seg.status, seg.detail)   # the fault's own text, not its description
         self.controller.hold(np.asarray(positions, dtype=float))
 
     def prepare(self, trial: Trial, *, in_flow: bool = True) -> None:
@@ -309,7 +318,8 @@ class DaqBackend:
         if seg.status == K.INTERRUPTED:
             raise KeyboardInterrupt
         if seg.status != K.OK:
-            raise HardwareError(f"calibration failed: {S.describe(seg.status) or seg.status}")
+            raise HardwareError(f"calibration failed: "
+                                f"{S.describe(seg.status, seg.detail) or seg.status}")
         return self.controller.tare(seg.data["volts"])
 
     def set_brake(self, engaged: bool) -> None:
@@ -353,9 +363,10 @@ class DaqBackend:
         self.stop_timing["stopped"] = time.perf_counter()
 
     def _write_outputs(self, k: int, hz_req: np.ndarray, hz_row: np.ndarray,
-                       state: np.ndarray) -> int:
+                       state: np.ndarray) -> tuple[int, str]:
         """Retune each axis's pulse train; a write that fails, or whose counter does not
-        make the frequency asked for (what the output reports back), is COUNTER_FAULT."""
+        make the frequency asked for (what the output reports back), is COUNTER_FAULT.
+        Returns the status and the fault's text."""
         outputs = self.io.commands
         for i in range(4):
             try:
@@ -373,15 +384,14 @@ class DaqBackend:
                                                  f"counter makes {f:.6f} Hz")
             self.commands[i] = state[i, K.S_X]
             self.velocity[i] = state[i, K.S_V]
-        return K.OK
+        return K.OK, ""
 
-    def _counter_fault(self, i: int, k: int, what: str) -> int:
+    def _counter_fault(self, i: int, k: int, what: str) -> tuple[int, str]:
         axis = AXES[i]
         trial = f"trial {self.trial.id}, " if self.trial is not None else ""
-        S.record(S.COUNTER_FAULT, f"the {axis} pulse-frequency write on "
-                                  f"{self.rig.wiring.commands.get(axis, '?')} {what} "
-                                  f"({trial}step {k})")
-        return S.COUNTER_FAULT
+        return S.COUNTER_FAULT, (f"the {axis} pulse-frequency write on "
+                                 f"{self.rig.wiring.commands.get(axis, '?')} {what} "
+                                 f"({trial}step {k})")
 
     def _decelerate(self) -> None:
         dt = self.rig.dt
@@ -425,52 +435,63 @@ class DaqBackend:
 
     # --- the real-time loop ----------------------------------------------------------------
     def run(self, plan: StepPlan, *, record: bool, trial_seed: int = 0,
-            stop: Optional[Callable[[], bool]] = None, kind: Optional[str] = None) -> Segment:
+            stop: Optional[Callable[[], bool]] = None,
+            kind: Optional[SegmentKind] = None) -> Segment:
+        """The plan's steps, one per sensor window (the module docstring's 1-6); every exit
+        -- the end of the plan, a fault, a stop request -- is a :class:`SegmentEnd`."""
         kind = kind or ("running" if record else "move")
-        n, n_sub, c, io = plan.n, self.n_sub, self.controller, self.io
-        rows = n if record else 1
-        load = np.zeros((rows, 6))
-        cmd, meas, vel, acc, hz = (np.zeros((rows, 4)) for _ in range(5))
-        mode = np.zeros((rows, 4), dtype=np.int8)
-        volts = np.zeros((n * n_sub if record else n_sub, 6))
-        hz_req = np.zeros(4)
-        load_row = np.zeros(6)
-        timing = StepTiming(n, plan.dt)
-        done, code, detail = 0, K.OK, ""
-        triggers = sorted(k for k in plan.trigger_steps if k < n) if record else []
-        fired: list[tuple[int, float, float, float]] = []   # (step, trial time, host epoch, perf)
-        ack_deadline = None
-        ack_steps = max(int(math.ceil((self.trial.piv.timeout if self.trial and self.trial.piv
-                                       else 1.0) / plan.dt)), 1)
-        state = c.state
-        encoders = list(io.encoders.items())
-        ft = io.ft
-        kernel_detail = ""
-        # a vanished trigger port (the reader thread sees it) is seen at the next step
-        trigger_fault = getattr(self.trigger, "fault", None) if triggers else None
-        lateness_attr = hasattr(ft, "last_lateness")
-        perf = time.perf_counter
+        rec = Recording.allocate(plan.n, self.n_sub, record)
+        pulses = None
+        due = sorted(k for k in plan.trigger_steps if k < plan.n) if record else []
+        try:
+            self._may_start(due)
+            if due:
+                pulses = self._piv_pulses(due, plan.dt)
+        except SegmentEnd as end:
+            return self._segment(end.code, 0, rec, record, kind, end.detail)
+        timing = StepTiming(plan.n, plan.dt)
+        rt = RealtimeContext(enabled=self.realtime, lock_memory=self.mlock)
+        done, end = self._loop(plan, rec, record, kind, timing, rt, pulses, stop)
+        if end.code == K.OK and pulses is not None:      # a pulse fired near the end
+            try:
+                pulses.await_last(done)
+            except SegmentEnd as late:
+                end = late
+        return self._segment(end.code, done, rec, record, kind, end.detail, timing=timing, rt=rt,
+                             fired=pulses.fired if pulses is not None else ())
 
-        def finish(code_, detail_=""):
-            if code_ != K.OK and detail_:
-                S.record(code_, detail_)
-            return code_
-
+    def _may_start(self, due: list[int]) -> None:
+        """Refuse to start a segment: a fault left by HOLD, a stop requested, PIV pulses due
+        without a trigger, outputs the watchdog stopped."""
         if self.pending is not None:
             code, detail = self.pending
             self.pending = None
-            return self._segment(finish(code, detail), 0, record, locals())
+            raise SegmentEnd(code, detail)
         if self.stop_level:
-            return self._segment(K.INTERRUPTED, 0, record, locals())
-        if triggers and self.trigger is None:
-            code = finish(S.TRIGGER_FAULT, self.trigger_error or "no PIV trigger configured")
-            return self._segment(code, 0, record, locals())
+            raise SegmentEnd(K.INTERRUPTED)
+        if due and self.trigger is None:
+            raise SegmentEnd(S.TRIGGER_FAULT, self.trigger_error or "no PIV trigger configured")
         if not self.outputs_started:
-            code = finish(S.LOOP_STALL, f"the outputs were stopped by the watchdog after a "
-                                        f"{self.watchdog.stalled_for * 1e3:.0f} ms stall; "
-                                        f"restart cps to drive the rig again")
-            return self._segment(code, 0, record, locals())
-        rt = RealtimeContext(enabled=self.realtime, lock_memory=self.mlock)
+            raise SegmentEnd(S.LOOP_STALL, f"the outputs were stopped by the watchdog after a "
+                                           f"{self.watchdog.stalled_for * 1e3:.0f} ms stall; "
+                                           f"restart cps to drive the rig again")
+
+    def _piv_pulses(self, due: list[int], dt: float) -> PivPulses:
+        piv = self.trial.piv if self.trial is not None else None
+        return PivPulses(due, self.trigger, piv.timeout if piv else 1.0, dt,
+                         f"trial {self.trial.id}, " if self.trial else "")
+
+    def _loop(self, plan: StepPlan, rec: Recording, record: bool, kind: str,
+              timing: StepTiming, rt: RealtimeContext, pulses: Optional[PivPulses],
+              stop: Optional[Callable[[], bool]]) -> tuple[int, SegmentEnd]:
+        """Steps until the plan ends or a step ends the segment; then the outputs stop at
+        once if it ended on a fault.  Returns (steps done, how it ended)."""
+        n, n_sub, c, io, ft = plan.n, self.n_sub, self.controller, self.io, self.io.ft
+        state, hz_req, load_row = c.state, np.zeros(4), np.zeros(6)
+        volts, hz, cmd = rec.volts, rec.hz, rec.cmd
+        lateness_attr = hasattr(ft, "last_lateness")
+        perf = time.perf_counter
+        done, end = 0, SegmentEnd(K.OK)
         self.in_loop = True
         try:
             with rt:
@@ -479,120 +500,125 @@ class DaqBackend:
                 self.watchdog.arm()
                 try:
                     for k in range(n):
+                        # 1. block for the step's sensor samples
                         vs = volts[k * n_sub:(k + 1) * n_sub] if record else volts
                         backlog = ft.read(n_sub, vs, 1.0 if k == 0 else self.read_timeout)
                         t_read = perf()
                         self.watchdog.beat()
                         late_by = ft.last_lateness if lateness_attr else backlog / self.ai_rate
-                        if self.watchdog.tripped:
-                            code = finish(S.LOOP_STALL, f"no control step for "
-                                          f"{self.watchdog.stalled_for * 1e3:.0f} ms (watchdog "
-                                          f"timeout {self.watchdog.timeout * 1e3:.0f} ms); "
-                                          f"outputs stopped")
-                            break
-                        if self.stop_level >= IMMEDIATE:
-                            code = K.INTERRUPTED
-                            break
-                        theta = self.commands[THETA]
-                        m_row = meas[k if record else 0]
-                        m_row[:] = np.nan
-                        for i, enc in encoders:   # measured: the kernel checks them
-                            x_meas = self.scales[i].angle(enc.read())
-                            m_row[i] = state[i, K.S_MEAS] = x_meas
-                            state[i, K.S_MSET] = 1.0
-                            if i == THETA:
-                                theta = x_meas
-                        status = c.step(k, vs, theta, plan, load_row, hz_req)
+                        self._still_running()
                         r = k if record else 0
-                        if status == K.OK and self.brake.violates(state[Z, K.S_X]):
-                            status = finish(S.BRAKE_FAULT, f"Z command {state[Z, K.S_X]:+.6g} m "
-                                            f"at step {k} while the brake holds Z at "
-                                            f"{self.brake.hold:+.6g} m")
-                        if status == K.OK:
-                            status = self._write_outputs(k, hz_req, hz[r], state)
-                        else:   # the faulting step's command is not written
-                            hz[r] = self.hz
-                            kernel_detail = _kernel_detail(status, k, vs, state, self.rig)
+                        # 2. the encoders; 3. the controller kernel
+                        theta = self._read_encoders(rec.meas[r], state)
+                        status = c.step(k, vs, theta, plan, load_row, hz_req)
+                        # 4.-5. refuse a Z move against the brake, retune the pulse trains
+                        status, detail = self._command(status, k, vs, hz_req, hz[r], state)
                         t_done = perf()
-                        load[r] = load_row
+                        # 6. record, time, fire a due PIV pulse, check the stop requests
+                        rec.load[r] = load_row
                         # the command as the drives get it: the position of each counter's level
                         np.multiply(hz[r] - self.cmap[:, 2], self.position_per_hz, out=cmd[r])
                         cmd[r] += self.cmap[:, 0]
-                        vel[r] = state[:, K.S_V]
-                        acc[r] = state[:, K.S_A]
-                        mode[r] = plan.mode[k]
+                        rec.vel[r] = state[:, K.S_V]
+                        rec.acc[r] = state[:, K.S_A]
+                        rec.mode[r] = plan.mode[k]
                         self.hz[:] = hz[r]
                         done = k + 1
                         streak = timing.add(k, late_by, t_done - t_read, backlog > 0)
                         if status != K.OK:
-                            code = status
-                            break
+                            raise SegmentEnd(status, detail)
                         if streak > self.max_late_steps:
-                            code = finish(S.LATE_STEPS, f"{streak} consecutive late steps "
-                                          f"(limit {self.max_late_steps}) at step {k}")
-                            break
-                        if triggers and k == triggers[0]:
-                            triggers.pop(0)
-                            t_fire = self.trigger.fire()
-                            fired.append((k, k * plan.dt + late_by + (t_fire - t_read),
-                                          time.time(), t_fire))
-                            ack_deadline = k + ack_steps
-                        if trigger_fault is not None:
-                            why = trigger_fault()
-                            if why:
-                                when = ", before the trigger was due" if triggers else ""
-                                trial = f"trial {self.trial.id}, " if self.trial else ""
-                                code = finish(S.TRIGGER_FAULT, f"{why} ({trial}step {k}{when})")
-                                break
-                        if ack_deadline is not None and k >= ack_deadline:
-                            if self.trigger.acknowledged() is None:
-                                code = finish(S.TRIGGER_FAULT, f"the Teensy did not acknowledge "
-                                              f"the trigger within {ack_steps * plan.dt:g} s")
-                                break
-                            ack_deadline = None
-                        if self.stop_level or (stop is not None and stop()):
-                            code = K.INTERRUPTED
-                            break
-                        if k % 50 == 0:
-                            self._poll_estop_file()
-                except RigFault as exc:
-                    code = finish(S.BRAKE_FAULT, str(exc))
-                except TriggerError as exc:
-                    code = finish(S.TRIGGER_FAULT, str(exc))
-                except io.timeouts as exc:
-                    code = finish(S.DAQ_TIMEOUT, str(exc))
-                except io.errors as exc:
-                    code = finish(S.DAQ_ERROR, str(exc))
-                except KeyboardInterrupt:
-                    code = K.INTERRUPTED
+                            raise SegmentEnd(S.LATE_STEPS, f"{streak} consecutive late steps "
+                                             f"(limit {self.max_late_steps}) at step {k}")
+                        if pulses is not None:
+                            pulses.after_step(k, late_by, t_read)
+                        self._stop_requested(k, stop)
+                except SegmentEnd as ended:
+                    end = ended
+                except BaseException as exc:
+                    end = self._hardware_fault(exc)
                 finally:
                     t_stop = perf()
                     self.watchdog.disarm()
-                    if code != K.OK:
-                        self._stop_in_loop(code, t_stop)
+                    if end.code != K.OK:
+                        self._stop_in_loop(end.code, t_stop)
                     try:
                         ft.stop()
                     except io.errors:
                         pass
         finally:
             self.in_loop = False
-        if code == K.OK and ack_deadline is not None:      # the trigger fired near the end
-            t_end = time.monotonic() + max(ack_deadline - done, 1) * plan.dt
-            while self.trigger.acknowledged() is None and time.monotonic() < t_end:
-                time.sleep(0.001)
-            if self.trigger.acknowledged() is None:
-                code = finish(S.TRIGGER_FAULT, "the Teensy did not acknowledge the trigger")
-        return self._segment(code, done, record, locals(), timing=timing, rt=rt, fired=fired)
+        return done, end
 
-    def _segment(self, code: int, done: int, record: bool, env: dict, *, timing=None, rt=None,
+    def _still_running(self) -> None:
+        """After a read: the watchdog has not stopped the outputs, no immediate stop."""
+        if self.watchdog.tripped:
+            raise SegmentEnd(S.LOOP_STALL, f"no control step for "
+                             f"{self.watchdog.stalled_for * 1e3:.0f} ms (watchdog timeout "
+                             f"{self.watchdog.timeout * 1e3:.0f} ms); outputs stopped")
+        if self.stop_level >= IMMEDIATE:
+            raise SegmentEnd(K.INTERRUPTED)
+
+    def _read_encoders(self, m_row: np.ndarray, state: np.ndarray) -> float:
+        """The measured positions into the kernel's state (it checks them) and ``m_row``;
+        theta as measured, or as commanded without its encoder."""
+        theta = self.commands[THETA]
+        m_row[:] = np.nan
+        for i, enc in self.io.encoders.items():
+            x_meas = self.scales[i].angle(enc.read())
+            m_row[i] = state[i, K.S_MEAS] = x_meas
+            state[i, K.S_MSET] = 1.0
+            if i == THETA:
+                theta = x_meas
+        return theta
+
+    def _command(self, status: int, k: int, vs: np.ndarray, hz_req: np.ndarray,
+                 hz_row: np.ndarray, state: np.ndarray) -> tuple[int, str]:
+        """Write the kernel's command to the drives unless the step faulted or Z would move
+        against its brake (the faulting step's command is not written: the outputs hold
+        the last one).  Returns the step's status and the fault's text."""
+        if status == K.OK and self.brake.violates(state[Z, K.S_X]):
+            status = S.BRAKE_FAULT
+            hz_row[:] = self.hz
+            return status, (f"Z command {state[Z, K.S_X]:+.6g} m at step {k} while the brake "
+                            f"holds Z at {self.brake.hold:+.6g} m")
+        if status == K.OK:
+            return self._write_outputs(k, hz_req, hz_row, state)
+        hz_row[:] = self.hz
+        return status, kernel_detail(status, k, vs, state, self.rig)
+
+    def _stop_requested(self, k: int, stop: Optional[Callable[[], bool]]) -> None:
+        """A stop request (a signal, ``stop()``) ends the segment; the e-stop file is read
+        every 50 steps."""
+        if self.stop_level or (stop is not None and stop()):
+            raise SegmentEnd(K.INTERRUPTED)
+        if k % 50 == 0:
+            self._poll_estop_file()
+
+    def _hardware_fault(self, exc: BaseException) -> SegmentEnd:
+        """How an exception out of a step ends the segment (anything else propagates)."""
+        if isinstance(exc, RigFault):
+            return SegmentEnd(S.BRAKE_FAULT, str(exc))
+        if isinstance(exc, TriggerError):
+            return SegmentEnd(S.TRIGGER_FAULT, str(exc))
+        if isinstance(exc, self.io.timeouts):
+            return SegmentEnd(S.DAQ_TIMEOUT, str(exc))
+        if isinstance(exc, self.io.errors):
+            return SegmentEnd(S.DAQ_ERROR, str(exc))
+        if isinstance(exc, KeyboardInterrupt):
+            return SegmentEnd(K.INTERRUPTED)
+        raise exc
+
+    def _segment(self, code: int, done: int, rec: Recording, record: bool, kind: str,
+                 detail: str = "", *, timing: Optional[StepTiming] = None, rt: Optional[RealtimeContext] = None,
                  fired=()) -> Segment:
+        """What the segment recorded (the raw volts with ``raw_volts``, for the tare, and
+        on a fault), its timing, and the fault's text (``exit_detail``)."""
         data: dict[str, np.ndarray] = {}
-        n_sub = self.n_sub
+        detail = " ".join(str(detail).split())
         if record:
-            data = {"load": env["load"][:done], "command": env["cmd"][:done],
-                    "measured": env["meas"][:done], "velocity": env["vel"][:done],
-                    "acceleration": env["acc"][:done], "mode": env["mode"][:done],
-                    "frequency": env["hz"][:done], "volts": env["volts"][:done * n_sub]}
+            volts = self.raw_volts or kind == "calibrate" or code not in (K.OK, K.INTERRUPTED)
+            data = rec.data(done, self.n_sub, volts)
         info: dict = {}
         if fired:
             data["piv_trigger_time"] = np.array([f[1] for f in fired])
@@ -609,29 +635,13 @@ class DaqBackend:
             info["watchdog_timeout_s"] = self.watchdog.timeout
             info["max_late_steps"] = float(self.max_late_steps)
         if code not in (K.OK, K.INTERRUPTED):
-            text = S.describe(code) or env.get("kernel_detail")
+            text = S.describe(code, detail) or detail
             if text:
                 info["exit_detail"] = text
         elif code == K.INTERRUPTED and self.stop_reason:
             info["exit_detail"] = f"interrupted: {self.stop_reason}"
-        seg = Segment(code, done, data, info)
-        if env.get("kind") == "running" and timing is not None:
+        seg = Segment(code, done, data, info, detail)
+        if kind == "running" and timing is not None:
             label = f"trial {self.trial.id} " if self.trial is not None else ""
             self.report(format_summary(info, label=label))
         return seg
-
-
-def _kernel_detail(status: int, k: int, volts: np.ndarray, state: np.ndarray, rig: Rig) -> str:
-    """The facts behind a kernel fault at step ``k`` (the ``exit_detail`` attribute)."""
-    if status == K.NONFINITE_LOAD:
-        bad = [c for c in range(6) if not np.all(np.isfinite(volts[:, c]))]
-        chans = ", ".join(f"{rig.ft_sensor.channels[c]} ({rig.wiring.ft[c]})" for c in bad)
-        return f"F/T {chans or 'load'} not finite at step {k}"
-    for base, what in ((K.FOLLOWING_ERROR, "from its command"),
-                       (K.MEASURED_JUMP, "from the previous step's")):
-        if base <= status < base + 4:
-            i = status - base
-            unit, scale = ("deg", 180 / math.pi) if rig.axes[AXES[i]].rotary else ("mm", 1e3)
-            return (f"{AXES[i]} measured {state[i, K.S_MEAS] * scale:+.5g} {unit}, "
-                    f"{state[i, K.S_ERR] * scale:+.4g} {unit} {what}, at step {k}")
-    return ""

@@ -1,10 +1,9 @@
 """Fault codes of the daq backend (50-59; the kernel's are below and from 60) and their text.
 
-``describe(status)`` gives the ``exit_reason`` text for a code, including the
-detail of the most recent occurrence (the DAQmx error text, the stalled time,
-the trigger port...), which the backend records with :func:`record` just
-before it returns the faulted segment.  ``runtime/supervisor.py:
-describe_status`` calls it for codes it does not know.
+``describe(status, detail)`` gives the ``exit_reason`` text for a code with the
+detail of this occurrence (the DAQmx error text, the stalled time, the trigger
+port...), which travels with the fault as ``Segment.detail``.
+``runtime/supervisor.py: describe_status`` calls it for codes it does not know.
 """
 
 from __future__ import annotations
@@ -29,18 +28,11 @@ TEXT = {
     COUNTER_FAULT: "axis command fault",
 }
 
-_detail: dict[int, str] = {}
-
-
-def record(status: int, detail: str) -> None:
-    """Remember the detail of this occurrence of ``status`` for :func:`describe`."""
-    _detail[int(status)] = " ".join(str(detail).split())
-
-
-def describe(status: int) -> Optional[str]:
-    """The exit_reason text of a daq fault code, or None for codes that are not ours."""
+def describe(status: int, detail: str = "") -> Optional[str]:
+    """The exit_reason text of a daq fault code with this occurrence's ``detail`` (the
+    segment's own), or None for codes that are not ours."""
     base = TEXT.get(int(status))
     if base is None:
         return None
-    detail = _detail.get(int(status))
+    detail = " ".join(str(detail).split())
     return f"{base}: {detail}" if detail else base

@@ -10,17 +10,18 @@ resumed run equals an uninterrupted one.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Callable, Optional
+from typing import Callable, ClassVar, Optional
 
 import numpy as np
 
 from ...rig import AXES, Rig
 from ...trials import Trial
 from .. import kernel as K
-from ..backend import Segment
 from ..calibration import calibration_matrix
 from ..controller import Controller
+from ..capabilities import SIM, Capabilities
 from ..plan import StepPlan, hold_plan, rig_arrays
+from ..segment import Segment, SegmentKind
 from ..store import STORE_DTYPE
 from . import hydro as H
 from .loop import HYDRO_IDS, HYDRO_STATES, hydro_init, run_steps, scratch_arrays
@@ -33,9 +34,10 @@ TABLE_STREAM = 0xFFFFFFFF  # the noise table's stream (segments use 0 and trial 
 
 class SimBackend:
     name = "sim"
+    capabilities: ClassVar[Capabilities] = SIM
 
     def __init__(self, rig: Rig, rig_dir: Path | str = ".", *, seed: int = 0, device: str = "sim",
-                 noise: bool = True, raw_volts: bool = True, **_ignored):
+                 noise: bool = True, raw_volts: bool = True):
         self.rig = rig
         self.device = device
         self.seed = int(seed)
@@ -65,6 +67,9 @@ class SimBackend:
 
     def positions(self) -> np.ndarray:
         return self.ps[:, X_POS].copy()
+
+    def controller_state(self) -> np.ndarray:
+        return self.controller.state
 
     def home(self) -> None:
         home = np.array([self.rig.axes[a].home for a in AXES])
@@ -99,7 +104,7 @@ class SimBackend:
         U = self.hp[H.P_U]
         self.hp[H.P_U] = 0.0
         seg = self.run(hold_plan(self.rig, self.positions(), seconds), record=True,
-                       trial_seed=0, volts=True)
+                       trial_seed=0, kind="calibrate")
         self.hp[H.P_U] = U
         return self.controller.tare(seg.data["volts"])
 
@@ -116,10 +121,13 @@ class SimBackend:
 
     # --- running a plan --------------------------------------------------------------------
     def run(self, plan: StepPlan, *, record: bool, trial_seed: int = 0,
-            stop: Optional[Callable[[], bool]] = None, volts: Optional[bool] = None) -> Segment:
+            stop: Optional[Callable[[], bool]] = None,
+            kind: Optional[SegmentKind] = None) -> Segment:
+        """The plan's steps in compiled chunks (``stop`` is asked between them); the raw
+        volts are recorded with ``raw_volts`` and always for the tare (``calibrate``)."""
         pp, c = self.pp, self.controller
         n = plan.n
-        volts_wanted = self.raw_volts if volts is None else volts
+        volts_wanted = self.raw_volts or kind == "calibrate"
         n_sub = pp.n_sub
         if self._noise is None:  # the run's noise table, drawn once from the run seed
             self._noise = noise_table(trial_rng(self.seed, TABLE_STREAM), pp.noise)

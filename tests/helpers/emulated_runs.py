@@ -52,8 +52,10 @@ PATIENT = {"max_late_steps": 10**6, "stall_timeout": 10.0}
 def run(project: Path, text: str, name: str = "t", backend: str = "daq", setup=None, **options):
     """Run a recipe on the emulated rig (or ``backend="sim"``) in-process; returns
     (report, backend, trials).  ``setup(backend)`` runs once the backend is made;
-    ``options`` go to the backend, over :data:`PATIENT`."""
-    options = {**PATIENT, **options}
+    ``options`` go to the backend, the emulated rig's over :data:`PATIENT` and the
+    results folder as its e-stop folder (the sim has no such options)."""
+    if backend == "daq":
+        options = {**PATIENT, "control_dir": project, **options}
     path = project / f"{name}.yaml"
     path.write_text(text)
     src = R.run_source(path)
@@ -70,7 +72,7 @@ def run(project: Path, text: str, name: str = "t", backend: str = "daq", setup=N
     try:
         report = R.run_trials(src, backend=backend, output=project / f"{name}.h5",
                               device="emulated" if backend == "daq" else "sim",
-                              backend_options={"control_dir": project, **options})
+                              backend_options=options)
     finally:
         R.make_backend = original
     return report, made["backend"], src.trials.trials
