@@ -90,11 +90,14 @@ def stop_latency(project: Path, how: str, name: str) -> tuple[dict, dict, object
     the brake, and the events counted between them."""
     from cpsrecipe import cli
 
-    ready, t = threading.Event(), {}
+    ready, finished, t = threading.Event(), threading.Event(), {}
 
     def request():
-        if not ready.wait(60):
-            return
+        # wait for the trial's hook however long the run takes to get there (numba may
+        # compile first: a minute on a busy machine); give up only once the run is over
+        while not ready.wait(0.2):
+            if finished.is_set():
+                return
         time.sleep(random.uniform(0.0, 0.002))          # anywhere in a control period
         t["request"] = time.perf_counter()
         if how == "cps estop":                            # the latched file + SIGUSR1
@@ -110,8 +113,10 @@ def stop_latency(project: Path, how: str, name: str) -> tuple[dict, dict, object
     try:
         rep, be, _ = run(project, HEAVE_Z, name=name, faults={"hook": {"at": 0.6, "call": ready.set}})
     finally:
+        finished.set()
         helper.join(timeout=5)
         (project / "ESTOP").unlink(missing_ok=True)
+    assert "request" in t, "the run ended before its hook 0.6 s into the trial fired"
     rec = first_trial(rep.path)
     t0, st = t["request"], be.stop_timing
     log = [e for e in be.emu.log if e[0] >= t0]
