@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-nidaqmx = pytest.importorskip("nidaqmx")
+import nidaqmx  # in the [test] extra: missing is a failure, not a skip
 import nidaqmx.utils  # noqa: E402
 from nidaqmx.constants import (AcquisitionType, AngleUnits, Edge, EncoderType,  # noqa: E402
                                FrequencyUnits, Level, LineGrouping, TerminalConfiguration,

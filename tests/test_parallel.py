@@ -56,7 +56,7 @@ def test_workers_equal_serial(serial, tmp_path):
 
 
 def test_dask_local_cluster_equals_serial_and_survives_a_killed_worker(serial, tmp_path):
-    distributed = pytest.importorskip("dask.distributed")
+    import dask.distributed as distributed  # in the [test] extra: missing is a failure
     src, reference = serial
     cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                        dashboard_address=None)
