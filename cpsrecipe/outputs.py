@@ -17,7 +17,6 @@ The rules, the same for ``compile``, ``plot``, ``report``, ``analyze -o`` and ``
 from __future__ import annotations
 
 import os
-import secrets
 import stat
 from pathlib import Path
 from typing import Iterable, Optional
@@ -97,29 +96,9 @@ def write_atomic(path: Path, text: str, *, force: Optional[bool] = None,
     which the rename would keep: a colleague could not read the file)."""
     path = Path(path)
     check_output(path, force=force, inputs=inputs)
-    directory = path.parent if str(path.parent) else Path(".")
-    tmp = directory / f".{path.name}.{secrets.token_hex(4)}.tmp"
+    from .runtime.store.atomic import write_text  # the one temporary/fsync/place primitive
+
     try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-    except OSError as exc:
-        raise _refuse(path, "-o", f"cannot write the output: {exc.strerror}") from None
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
+        write_text(path, text)
     except OSError as exc:  # a full disk, a quota: nothing half-written is left
-        with _quiet():
-            os.unlink(tmp)
         raise _refuse(path, "-o", f"cannot write the output: {exc.strerror}") from None
-    except BaseException:
-        with _quiet():
-            os.unlink(tmp)
-        raise
-
-
-def _quiet():
-    from contextlib import suppress
-
-    return suppress(OSError)

@@ -25,9 +25,7 @@ from __future__ import annotations
 import json
 import math
 import os
-import secrets
 import shutil
-from contextlib import suppress
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any, Optional
@@ -37,48 +35,18 @@ import numpy as np
 
 from ..analysis.table import AnalysisTable
 from .store import ResultsError, RunLockedError, open_results, parts_dir
-
-try:
-    import fcntl
-except ImportError:  # pragma: no cover
-    fcntl = None  # type: ignore[assignment]
+from .store.atomic import atomic_path, lock_held
 
 ANALYSIS_FORMAT = "cps-analysis"
 ANALYSIS_VERSION = 1
 _STR = h5py.string_dtype("utf-8")
 
 
-def _tmp_path(final: Path) -> Path:
-    # the store's temporary-name pattern (.<name>.tmp-<pid>-<hex>): swept when stale
-    return final.parent / f".{final.name}.tmp-{os.getpid()}-{secrets.token_hex(4)}"
-
-
-def _fsync(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    except OSError:  # pragma: no cover - directories on some filesystems
-        pass
-    finally:
-        os.close(fd)
-
-
 def _check_not_being_written(path: Path) -> None:
     lock = parts_dir(path) / ".lock"
-    if fcntl is None or not lock.exists():
-        return
-    fd = os.open(lock, os.O_RDONLY)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise RunLockedError(f"{path}: a run is writing this file (lock {lock} is held); "
-                                 "analyze it when the run has ended") from None
-        except OSError:  # pragma: no cover - filesystem without locks
-            return
-        fcntl.flock(fd, fcntl.LOCK_UN)
-    finally:
-        os.close(fd)
+    if lock_held(lock):
+        raise RunLockedError(f"{path}: a run is writing this file (lock {lock} is held); "
+                             "analyze it when the run has ended")
 
 
 def _column_array(values: list[Any]) -> np.ndarray:
@@ -116,29 +84,20 @@ def write_analysis(path: str | os.PathLike, table: AnalysisTable) -> Path:
     with open_results(path) as f:  # validates: a cps run file, every trial resolves
         trials = sorted(f["trials"])
     _check_not_being_written(path)
-    tmp = _tmp_path(path)
-    done = False
     try:
-        shutil.copyfile(path, tmp)
-        with h5py.File(tmp, "r+") as f:
-            if "analysis" in f:
-                del f["analysis"]
-            _fill(f.create_group("analysis"), table, __version__)
-        _fsync(tmp)
-        with h5py.File(tmp, "r") as f:  # the copy holds the same trials (or links) and the table
-            if sorted(f["trials"]) != trials or "analysis" not in f:
-                raise ResultsError(f"{path}: the copy with /analysis does not match the run file")
-        os.replace(tmp, path)
-        _fsync(path.parent)
-        done = True
+        with atomic_path(path) as tmp:
+            shutil.copyfile(path, tmp)
+            with h5py.File(tmp, "r+") as f:
+                if "analysis" in f:
+                    del f["analysis"]
+                _fill(f.create_group("analysis"), table, __version__)
+            with h5py.File(tmp, "r") as f:  # the copy holds the same trials (or links) and the table
+                if sorted(f["trials"]) != trials or "analysis" not in f:
+                    raise ResultsError(f"{path}: the copy with /analysis does not match the run file")
     except OSError as e:
         if isinstance(e, ResultsError):
             raise
         raise ResultsError(f"{path}: cannot store the analysis: {e.strerror or e}") from None
-    finally:
-        if not done:
-            with suppress(OSError):
-                os.unlink(tmp)
     return path
 
 

@@ -15,14 +15,12 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Callable, Optional
 
-import numpy as np
-
 from .. import __version__
-from ..rig import AXES, LOAD_CHANNELS, Rig
 from .backend import capabilities, make_backend
 from .source import RunSource, is_trial_list, run_source  # noqa: F401 (re-exported)
-from .store import (STORE_DTYPE, PlacedPart, ResultsError, RunState, RunWriter, TrialPart,
-                    TrialRecord)
+from .store import (FORMAT, FORMAT_VERSION, LOG_LEVELS, PlacedPart, ResultsError, RunState,
+                    RunWriter, TrialPart, TrialRecord)
+from .store.record import trial_record  # noqa: F401 (its home is the store; re-exported)
 from .supervisor import Run, RunStopped, State, TrialOutcome, supervise
 
 
@@ -51,7 +49,7 @@ def root_attrs(src: RunSource, backend: str, device: str, seed: int, log: str = 
     import hashlib
 
     return {
-        "format": "cps-results", "format_version": 1, "cps_version": __version__,
+        "format": FORMAT, "format_version": FORMAT_VERSION, "cps_version": __version__,
         "created": datetime.now(timezone.utc).isoformat(timespec="seconds"),
         "backend": backend, "device": device, "seed": int(seed),
         "recipe_name": src.trials.recipe,
@@ -66,8 +64,6 @@ def root_attrs(src: RunSource, backend: str, device: str, seed: int, log: str = 
 COMPRESSION = {"compression": "blosc-lz4", "compression_opts": 5}
 
 
-LOG_LEVELS = ("full", "control")
-
 
 def log_level(log: str, backend: str) -> str:
     """``auto``: the backend's declared default -- everything on the rig (``full``); the
@@ -80,68 +76,6 @@ def log_level(log: str, backend: str) -> str:
 
         raise InputError(f"--log must be auto, full or control (got {log!r})", key="--log")
     return log
-
-
-def trial_record(outcome: TrialOutcome, rig: Rig, log: str = "full") -> TrialRecord:
-    """The results-file form of one trial (contract: issue 3).
-
-    Samples are stored as float32 (time as float64): the F/T volts are 16-bit
-    codes, exactly representable, and positions keep ~0.1 um resolution.  With
-    ``log="control"`` the ``raw/volts`` dataset is kept but empty (attr
-    ``recorded=False``) and the per-axis ``frequency`` is left out.
-    """
-    seg, trial = outcome.segment, outcome.trial
-    rate = float(rig.control_rate)
-    n = seg.steps
-    exact = ("mode", "piv_trigger_time", "piv_host_time", "piv_teensy_time")  # times stay float64
-    d = {k: (v if k in exact else v.astype(STORE_DTYPE, copy=False)) for k, v in seg.data.items()}
-    empty4 = np.zeros((0, 4))
-    get = lambda key, shape: d.get(key, np.zeros(shape))  # noqa: E731
-    datasets: dict = {
-        "time": (np.arange(n) / rate, {"units": "s", "rate": rate}),
-        "load": (get("load", (0, 6)), {"units": "N, N m", "rate": rate,
-                                         "columns": list(LOAD_CHANNELS),
-                                         "frame": "sensor (rotates with theta)"}),
-        "raw/volts": (get("volts", (0, 6)) if log == "full" else np.zeros((0, 6), STORE_DTYPE),
-                      {"units": "V", "rate": float(rig.ft_sensor.rate),
-                       "columns": list(LOAD_CHANNELS), "recorded": log == "full",
-                       **({} if log == "full" else {"note": "not recorded at --log control; "
-                                                    "rerun the trial with --log full"})}),
-    }
-    per_axis = ("command", "measured", "velocity", "acceleration", "mode") + \
-        (("frequency",) if log == "full" else ())
-    suffix = {"command": "", "measured": "", "velocity": "/s", "acceleration": "/s^2"}
-    for i, axis in enumerate(AXES):
-        rotary = rig.axes[axis].rotary
-        u = "rad" if rotary else "m"
-        for key in per_axis:
-            unit = {"mode": "", "frequency": "Hz"}[key] if key not in suffix else u + suffix[key]
-            col = d.get(key, empty4)[:, i]
-            attrs = {"units": unit, "rate": rate}
-            if key == "mode":
-                attrs["codes"] = "0 locked, 1 active, 2 passive"
-                col = col.astype(np.int8)
-            datasets[f"axes/{axis}/{key}"] = (col, attrs)
-    if trial.piv is not None:
-        piv = trial.piv
-        datasets["piv/trigger_time"] = (d.get("piv_trigger_time", np.zeros(0)),
-                                        {"units": "s", "description": "trial time of each PIV "
-                                         "start pulse (Teensy -> LaVision PTU)"})
-        datasets["piv/position"] = (np.array([piv.position]), {"units": "rad" if rig.axes[
-            piv.axis].rotary else "m", "axis": piv.axis, "plane": piv.plane})
-        for key in ("host_time", "teensy_time"):
-            if f"piv_{key}" in d:
-                datasets[f"piv/{key}"] = (d[f"piv_{key}"], {"units": "s"})
-    tl = trial.timeline
-    attrs = {"label": trial.label, "duration": tl.total, "record_start": tl.record_start,
-             "record_end": tl.record_end, "settle_before": tl.settle_before,
-             "trial": trial.model_dump_json(), "hydro": trial.hydro}
-    if trial.piv is not None:
-        attrs["piv_plane"] = trial.piv.plane
-    attrs.update({f"timing_{k}": v for k, v in seg.timing.items()})
-    return TrialRecord(trial_id=trial.id, status=outcome.status, exit_reason=outcome.exit_reason,
-                       repeat=trial.repeat, params=dict(trial.params), datasets=datasets,
-                       events=outcome.events, attrs=attrs)
 
 
 @dataclass

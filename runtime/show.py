@@ -13,6 +13,7 @@ from rich.text import Text
 
 from ..errors import InputError, Location
 from .store import ResultsError, summarize
+from .store.format import STATUSES
 
 PROVENANCE = ("recipe_name", "created", "cps_version", "backend", "device", "seed",
               "recipe_sha256", "format_version", "resumed")
@@ -60,7 +61,7 @@ def show_results(path: Path, console: Console | None = None) -> dict:
 
 
 COLUMNS = ("id", "status", "repeat", "samples", "exit reason")
-STYLES = {"complete": "green", "aborted": "yellow", "faulted": "red"}
+STYLES = dict(zip(STATUSES, ("green", "yellow", "red")))
 #: above this many trials the table is printed as aligned plain lines: rich lays out each
 #: row of a Table (10,000 trials: most of the time of cps show)
 PLAIN_ROWS = 1000

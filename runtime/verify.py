@@ -22,12 +22,12 @@ import h5py
 import numpy as np
 
 from ..errors import InputError, InputErrors, Location
-from .store import (AXES, STATUSES, ResultsError, _decode, _decode_attrs, open_results,
-                    unlinked_parts)
+from .store import ResultsError, open_results, unlinked_parts
+from .store.format import REQUIRED_DATASETS, STATUSES, expected_shape
+from .store.h5io import decode as _decode, decode_attrs as _decode_attrs
 
 #: datasets every trial written by ``cps run`` has (raw/volts may be empty: --log control)
-REQUIRED = ("time", "load", "events") + tuple(f"axes/{a}/{s}" for a in AXES
-                                               for s in ("command", "measured", "mode"))
+REQUIRED = REQUIRED_DATASETS
 MAX_DEPTH = 6              # groups inside a trial (axes/theta/command is 2)
 MAX_OBJECTS = 10_000       # objects inside one trial
 #: a dataset declaring more than this many times the bytes it stores is not read: it is
@@ -209,12 +209,12 @@ def _check_trial(f: h5py.File, tid: str, listed: dict[str, dict] | None, rep: Re
             rep.problem(f"{where}/time", f"must be 1-D, has shape {time.shape}")
         for name, obj in found.items():
             rel = name[len(where) + 1:]
-            if n is None or not isinstance(obj, h5py.Dataset):
+            if n is None or not isinstance(obj, h5py.Dataset) or rel == "time":
                 continue
-            if rel == "load" and obj.shape != (n, 6):
-                rep.problem(name, f"has shape {obj.shape}, expected ({n}, 6)")
-            elif rel.startswith("axes/") and obj.shape != (n,):
-                rep.problem(name, f"has shape {obj.shape}, expected ({n},) like time")
+            shape = expected_shape(rel, n)
+            if shape is not None and obj.shape != shape:
+                rep.problem(name, f"has shape {obj.shape}, expected "
+                                  + (f"({n},) like time" if len(shape) == 1 else str(shape)))
 
 
 def verify_results(path: str | Path, *, read: bool = True) -> Report:

@@ -917,14 +917,14 @@ def test_a_part_placed_by_a_worker_is_linked_not_rewritten(tmp_path):
 def test_finalize_replaces_the_index_atomically_with_or_without_renameat2(tmp_path, monkeypatch, exchange):
     """The consolidated file takes the index's place by a swap (renameat2 RENAME_EXCHANGE,
     Linux) or os.replace; either way the old index is gone and no temporary is left."""
-    import cpsrecipe.runtime.store as store
+    import cpsrecipe.runtime.store.fast as fast  # the simulator's strategy swaps
 
-    if exchange and store._RENAMEAT2 is None:
+    if exchange and fast._RENAMEAT2 is None:
         pytest.skip("no renameat2 here")
     if not exchange:
-        monkeypatch.setattr(store, "_RENAMEAT2", None)
+        monkeypatch.setattr(fast, "_RENAMEAT2", None)
     path = tmp_path / "run.h5"
-    w = new_run(path)
+    w = new_run(path, durable=False)
     w.write_trial(sw.make_record("0000", N_SAMPLES))
     index_inode = path.stat().st_ino
     w.finalize()

@@ -19,8 +19,9 @@ import numpy as np
 from ..rig import AXES
 from ..trials import Trial, TrialList
 from ..runtime.store import open_results, summarize
+from ..runtime.store.format import ANALYSED_AXIS_SIGNALS
 
-SIGNALS = ("command", "measured", "mode")
+SIGNALS = ANALYSED_AXIS_SIGNALS
 
 
 def _text(v: Any) -> Any:

@@ -1,0 +1,439 @@
+"""The run's one writer: trials placed whole as part files, the index (the run file's
+links to them) rewritten in batches, the parts consolidated into one file at the end.
+How files are placed -- the rig's durable way or the simulator's fast one -- is the
+writer's ``strategy`` (:mod:`.fast`)."""
+
+from __future__ import annotations
+
+import errno
+import json
+import os
+import shutil
+import time
+from contextlib import suppress
+from pathlib import Path
+from typing import Any, Callable
+
+import h5py
+from h5py import h5f, h5o
+
+from . import atomic
+from .errors import ResultsError, ResultsNotFoundError, one_line
+from .fast import Durable, Fast
+from .format import (FORMAT, FORMAT_VERSION, REQUIRED_ROOT_ATTRS, STATUSES, TrialSummary,
+                     id_key, norm_id, parts_dir)
+from .h5io import (atomic_h5, attr_for_group, compression_spec, json_list, put_attrs, to_json,
+                   write_root_attrs)
+from .runstate import RunState, inspect_run, part_row
+from .part import PlacedPart, TrialPart, build_part, fill_part, now, part_attrs, raw_bytes
+from .reader import open_h5, read_error
+from .record import TrialRecord, prepare
+
+Strategy = Durable | Fast
+
+
+def _cps_version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("cps")
+    except Exception:  # pragma: no cover - not installed
+        return "0+unknown"
+
+
+class RunWriter:
+    """Writes one run, trial by trial, so that completed trials survive any crash.
+
+    Use :meth:`create` or :meth:`resume`; as a context manager it finalizes on a
+    clean exit and only closes (leaving the linked form) on an exception.
+    """
+
+    def __init__(self, path: Path, root_attrs: dict[str, Any], comp: dict, trials: dict[str, str],
+                 strategy: Strategy | None = None):
+        # private: use create() / resume()
+        self.path = path
+        self.parts = parts_dir(path)
+        self._root = root_attrs
+        self._comp = comp
+        self._trials = trials  # id -> status
+        self._rows: dict[str, TrialSummary | None] = {}  # id -> its listing row
+        self._lock_fd: int | None = None
+        self._closed = False
+        self._finalized = False
+        self._unlinked = 0  # trials whose part is written but not yet in the index
+        self._index_time = time.monotonic()
+        self.strategy: Strategy = strategy or Durable()
+        self._root_changed = False  # root attrs to write with the next index (or at close)
+
+    @property
+    def compression(self) -> dict:
+        """The compression spec of this run's datasets (for :func:`build_part` in workers)."""
+        return dict(self._comp)
+
+    @property
+    def durable(self) -> bool:
+        """fsync every file and rename (power-cut safe): the rig's strategy."""
+        return self.strategy.durable
+
+    @property
+    def merge_as_written(self) -> bool:
+        """Copy each trial into the consolidated file as it is written (the simulator's)."""
+        return self.strategy.merge
+
+    @merge_as_written.setter
+    def merge_as_written(self, value: bool) -> None:
+        if isinstance(self.strategy, Fast):
+            self.strategy.merge = bool(value)
+        elif value:
+            raise ValueError(f"{self.path}: a durable (rig) writer does not merge as written: "
+                             "HDF5 crashes the process when one of its writes fails")
+
+    @staticmethod
+    def _strategy(durable: bool) -> Strategy:
+        return Durable() if durable else Fast()
+
+    # ---- construction
+
+    @classmethod
+    def create(
+        cls,
+        path: str | os.PathLike,
+        root_attrs: dict,
+        *,
+        compression: str = "gzip",
+        compression_opts: Any = 4,
+        shuffle: bool = True,
+        durable: bool = True,
+    ) -> "RunWriter":
+        """Start a new run file (zero trials). Refuses to overwrite (FileExistsError)."""
+        path = Path(path)
+        comp = compression_spec(compression, None if compression == "lzf" else compression_opts, shuffle)
+        missing = [k for k in REQUIRED_ROOT_ATTRS if k not in root_attrs]
+        if missing:
+            raise ValueError(f"{path}: root attrs missing {missing} (required: {', '.join(REQUIRED_ROOT_ATTRS)})")
+        for k, v in (("format", FORMAT), ("format_version", FORMAT_VERSION)):
+            if k in root_attrs and root_attrs[k] != v:
+                raise ValueError(f"{path}: root attr {k!r} is set by the store ({v!r}), got {root_attrs[k]!r}")
+        tl = root_attrs["trial_list"]
+        if isinstance(tl, str):
+            try:
+                json.loads(tl)
+            except ValueError as e:
+                raise ValueError(f"{path}: root attr 'trial_list' is not valid JSON: {e}") from None
+        if os.path.lexists(path):
+            raise FileExistsError(errno.EEXIST, "results file already exists; use RunWriter.resume", str(path))
+        parts = parts_dir(path)
+        if os.path.lexists(parts):
+            raise FileExistsError(
+                errno.EEXIST,
+                f"parts folder exists without {path.name} (left from another run?); move it away",
+                str(parts),
+            )
+        attrs: dict[str, Any] = {
+            "format": FORMAT,
+            "format_version": FORMAT_VERSION,
+            "cps_version": _cps_version(),
+            "created": now(),
+        }
+        attrs.update({k: v for k, v in root_attrs.items() if k not in ("format", "format_version")})
+        attrs["compression"] = to_json(comp)
+        try:
+            attrs = {k: attr_for_group(v) for k, v in attrs.items()}
+        except (TypeError, ValueError) as e:
+            raise ValueError(f"{path}: root attrs are not JSON-serialisable: {e}") from None
+        atomic.remove_stale_temps(path.parent, base=path.name)
+        w = cls(path, attrs, comp, {}, cls._strategy(durable))
+        w._write_index(exclusive=True)
+        w._lock()
+        return w
+
+    @classmethod
+    def resume(cls, path: str | os.PathLike, *, drop_broken: bool = False,
+               durable: bool = True, state: "RunState | None" = None) -> "RunWriter":
+        """Reopen a run (either form); root attrs and trials are kept.
+
+        Everything is checked before anything is written (:func:`inspect_run`, or
+        ``state`` from it): each trial's status and every chunk's checksum.  Part
+        files written whole but not yet linked (killed between the two steps) are
+        adopted when they pass; ``drop_broken``: forget trials whose part or data
+        are missing or damaged (they can then be re-run) instead of raising.
+        """
+        path = Path(path)
+        state = state or inspect_run(path)
+        if state.broken and not drop_broken:
+            raise next(iter(state.broken.values()))
+        root = dict(state.root)
+        try:
+            comp = json.loads(root.get("compression", ""))
+            comp = compression_spec(comp["compression"], comp.get("compression_opts"), comp.get("shuffle", True))
+        except (ValueError, KeyError, TypeError):
+            comp = compression_spec("gzip", 4, True)
+        root["resumed"] = to_json([*json_list(root.get("resumed")), now()])
+        stopped = root.pop("stopped", None)  # the stop this resume answers: kept in "stops"
+        if stopped is not None:
+            with suppress(TypeError, ValueError):
+                stopped = json.loads(stopped)
+            root["stops"] = to_json([*json_list(root.get("stops")), stopped])
+
+        w = cls(path, root, comp, {}, cls._strategy(durable))
+        w._lock()
+        try:
+            atomic.remove_stale_temps(w.parts)
+            atomic.remove_stale_temps(path.parent, base=path.name)
+            hard = [t for t in state.hard if t not in state.broken]
+            if hard:
+                w._split(hard)
+            w._trials = {**state.statuses, **state.unlinked}
+            w._rows = {t: state.rows.get(t) for t in w._trials}
+            w._write_index()
+        except BaseException:
+            w.close()
+            raise
+        return w
+
+    # ---- state
+
+    def completed_ids(self) -> set[str]:
+        """Trials whose status is 'complete' (these need not be run again)."""
+        return {t for t, s in self._trials.items() if s == "complete"}
+
+    def trial_ids(self) -> list[str]:
+        """All stored trials, in trial-list order."""
+        return sorted(self._trials, key=id_key)
+
+    def statuses(self) -> dict[str, str]:
+        return {t: self._trials[t] for t in self.trial_ids()}
+
+    @property
+    def root_attrs(self) -> dict[str, Any]:
+        return dict(self._root)
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    # ---- writing
+
+    def _bytes(self, path: Path, image: bytes, tmp: Path | None = None) -> None:
+        atomic.atomic_bytes(path, image, durable=self.durable, tmp=tmp,
+                            replace=self.strategy.replace)
+
+    def _h5(self, path: Path, **kw: Any):
+        return atomic_h5(path, durable=self.durable, replace=self.strategy.replace, **kw)
+
+    def write_trial(self, rec: TrialRecord) -> None:
+        """Store one trial atomically; an existing id (e.g. a faulted trial re-run) is replaced."""
+        self._check_open()
+        path = self.parts / f"{norm_id(rec.trial_id)}.h5"
+        tmp = atomic.results_tmp(path)  # first: a read-only folder fails before any work
+        try:
+            part = build_part(rec, self.path.name, self._comp)
+        except BaseException:
+            with suppress(OSError):
+                os.unlink(tmp)
+            raise
+        if part is not None:
+            self._yielding_space(lambda first: self._bytes(path, part.image, tmp if first else None))
+            self._placed(part.trial_id, part.status, path)
+            return
+        os.unlink(tmp)
+        tid, flat, events = prepare(rec)  # too large to build in memory: HDF5 writes the file
+
+        def write_h5(first: bool) -> None:
+            atomic.ensure_room(path, raw_bytes(flat, events), "write results",
+                               "nothing of this trial was written")
+            with self._h5(path, in_memory=False) as f:
+                fill_part(f, rec, tid, flat, events, self.path.name, self._comp)
+
+        self._yielding_space(write_h5)
+        self._placed(tid, rec.status, path)
+
+    def write_part(self, part: TrialPart | PlacedPart) -> None:
+        """Store a trial built by :func:`build_part` (e.g. in a worker process), or link
+        one a worker has placed in :attr:`parts` already (:func:`place_part`)."""
+        self._check_open()
+        tid = norm_id(part.trial_id)
+        if part.status not in STATUSES:
+            raise ValueError(f"trial {tid}: status {part.status!r} is not one of {', '.join(STATUSES)}")
+        path = self.parts / f"{tid}.h5"
+        if isinstance(part, PlacedPart):
+            if not path.is_file():
+                raise ResultsNotFoundError(f"{path}: part file of trial {tid} was not placed")
+        else:
+            self._yielding_space(lambda first: self._bytes(path, part.image))
+        self._placed(tid, part.status, path)
+
+    def _placed(self, tid: str, status: str, path: Path) -> None:
+        self._rows[tid] = self._row_of(path, tid)
+        self._linked(tid, status)
+        self.strategy.placed(self, tid)
+
+    @staticmethod
+    def _row_of(path: Path, tid: str) -> TrialSummary | None:
+        """The listing row of the part just placed, read back from it (as a reader would)."""
+        try:
+            return part_row(path, tid, read_data=False)[1]
+        except ResultsError:
+            return None
+
+    def _yielding_space(self, write: Callable[[bool], None]) -> None:
+        """``write(first)`` a part file; should it fail while the strategy holds disk
+        space (the simulator's merged copy), free it and write once more: the record
+        comes first."""
+        try:
+            write(True)
+        except ResultsError:
+            if not self.strategy.give_way():
+                raise
+            write(False)
+
+    def _linked(self, tid: str, status: str) -> None:
+        """Record a trial whose part is on disk; rewrite the index (its links) when due.
+
+        The index is rewritten whole (atomically), and each rewrite costs in
+        proportion to the run's trials, so a rewrite per trial would make a long
+        sweep quadratic (168 trials: 3.2 s of the 12 s).  When it is due is the
+        strategy's (:mod:`.fast`); it is rewritten at close too.  A part not yet
+        linked is whole on disk: ``resume`` adopts it, so nothing is lost in a crash.
+        """
+        new = tid not in self._trials
+        self._trials[tid] = status
+        if not new:  # links are by name: a replaced part needs no new index
+            return
+        self._unlinked += 1
+        linked = len(self._trials) - self._unlinked
+        if self.strategy.index_due(self._unlinked, linked, time.monotonic() - self._index_time):
+            self._write_index()
+
+    def finalize(self) -> Path:
+        """Consolidate into one self-contained file and remove the parts folder. Idempotent."""
+        if self._finalized:
+            return self.path
+        self._check_open()
+        if not self.strategy.consolidated(self, self._write_listing):
+            self._check_space()  # HDF5 writes it (never the whole run in memory): room checked first
+            with self._h5(self.path, in_memory=False) as out:
+                write_root_attrs(out, self._root)
+                dest = out.create_group("trials")
+                for tid in self.trial_ids():
+                    self._copy_part(tid, dest)
+                self._write_listing(out)
+        self._finalized = True
+        shutil.rmtree(self.parts, ignore_errors=True)
+        self.close()
+        return self.path
+
+    def record_stop(self, state: str, reason: str) -> None:
+        """Why the run stopped early: root attr ``stopped`` (JSON ``{state, reason,
+        time}``, shown by ``cps show``), written with the index at close; a resume
+        moves it into the list ``stops``."""
+        self._check_open()
+        self._root["stopped"] = to_json({"state": state, "reason": reason, "time": now()})
+        self._root_changed = True
+
+    def discard(self) -> None:
+        """Remove a new run that holds no trial (it failed before its first): the
+        index and the parts folder, so that the same path can be run again."""
+        if self._trials or self._finalized:
+            raise RuntimeError(f"{self.path}: holds trials; only an empty run is discarded")
+        self._root_changed = False
+        self.strategy.close()
+        with suppress(OSError):
+            os.unlink(self.path)
+        shutil.rmtree(self.parts, ignore_errors=True)
+        self.close()
+
+    def close(self) -> None:
+        """Release the writer lock; the run stays resumable (linked form unless finalized)."""
+        if (self._unlinked or self._root_changed) and not self._finalized and not self._closed:
+            with suppress(OSError, ResultsError):  # else resume adopts the parts
+                self._write_index()
+        self.strategy.close()
+        if self._lock_fd is not None:
+            with suppress(OSError):
+                os.close(self._lock_fd)
+            self._lock_fd = None
+        self._closed = True
+
+    def __enter__(self) -> "RunWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> bool:
+        if exc_type is None:
+            self.finalize()
+        else:
+            self.close()
+        return False
+
+    def __del__(self) -> None:  # pragma: no cover - best effort
+        with suppress(Exception):
+            self.close()
+
+    def __repr__(self) -> str:
+        state = "finalized" if self._finalized else "closed" if self._closed else "open"
+        return f"<RunWriter {self.path} {len(self._trials)} trials, {state}>"
+
+    # ---- internals
+
+    def _check_open(self) -> None:
+        if self._closed:
+            raise RuntimeError(f"{self.path}: RunWriter is closed; use RunWriter.resume to add trials")
+
+    def _lock(self) -> None:
+        self._lock_fd = atomic.take_lock(self.parts / ".lock", str(self.path))
+
+    def _copy_part(self, tid: str, dest: h5py.Group) -> None:
+        """Copy trial ``tid``'s group from its part file into ``dest`` (raw chunks; HDF5's
+        own H5Ocopy, low-level: h5py's File objects were a fifth of the merge's cost)."""
+        part = self.parts / f"{tid}.h5"
+        try:
+            src = h5f.open(os.fsencode(part), h5f.ACC_RDONLY)
+        except FileNotFoundError:
+            raise ResultsNotFoundError(f"{part}: part file of trial {tid} is missing") from None
+        except OSError as e:
+            raise read_error(part, e) from None
+        try:
+            h5o.copy(src, f"trials/{tid}".encode(), dest.id, tid.encode())
+        except (OSError, KeyError) as e:
+            raise ResultsError(f"{part}: cannot copy /trials/{tid}: {one_line(e)}") from None
+        finally:
+            src.close()
+
+    def _check_space(self) -> int:
+        """Bytes the consolidated file needs (about the parts' total); refused before
+        writing if the disk or RLIMIT_FSIZE cannot take them (HDF5 would crash)."""
+        needed = 1 << 20
+        for tid in self.trial_ids():
+            with suppress(OSError):
+                needed += (self.parts / f"{tid}.h5").stat().st_size
+        atomic.ensure_room(self.path, needed, "consolidate the run",
+                           f"the trials stay in {self.parts.name}")
+        return needed
+
+    def _write_listing(self, f: h5py.File) -> None:
+        """The run's trial listing into the new run file ``f`` (see :mod:`.listing`)."""
+
+    def _write_index(self, *, exclusive: bool = False) -> None:
+        with self._h5(self.path, exclusive=exclusive) as f:
+            write_root_attrs(f, self._root)
+            g = f.create_group("trials")
+            for tid in self.trial_ids():
+                g[tid] = h5py.ExternalLink(f"{self.parts.name}/{tid}.h5", f"/trials/{tid}")
+            self._write_listing(f)
+        self._unlinked = 0
+        self._root_changed = False
+        self._index_time = time.monotonic()
+
+    def _split(self, tids: list[str]) -> None:
+        """Copy trials of a consolidated run file back into part files."""
+        src = open_h5(self.path)
+        try:
+            for tid in tids:
+                with self._h5(self.parts / f"{tid}.h5") as f:
+                    put_attrs(f.id, part_attrs(tid, self.path.name))
+                    try:
+                        src.copy(src[f"trials/{tid}"], f.require_group("trials"), name=tid)
+                    except (OSError, KeyError) as e:
+                        raise ResultsError(f"{self.path}: cannot copy /trials/{tid}: {one_line(e)}") from None
+        finally:
+            src.close()
