@@ -114,12 +114,18 @@ def check(recipes: List[Path] = typer.Argument(..., help="recipe files"),
 def compile_cmd(recipe: Path = typer.Argument(..., help="recipe file"),
                 output: Optional[Path] = typer.Option(None, "-o", "--output",
                                                       help="write the trial list (.yaml or .json)"),
-                set_: Optional[List[str]] = SetOption, force: bool = ForceOption):
+                set_: Optional[List[str]] = SetOption, force: bool = ForceOption,
+                trial_format: int = typer.Option(
+                    2, "--trial-format", help="trial-list format version: 2 (each trial only "
+                    "where it differs from the shared defaults) or 1 (every trial whole)")):
     """Compile a recipe into a deterministic, reviewable trial list."""
     from .errors import Location
-    from .loading import compile_file, dump_trials
+    from .loading import compile_file
     from .outputs import check_output, write_atomic
+    from .trialfile import dumps
 
+    if trial_format not in (1, 2):
+        raise InputError(f"must be 1 or 2 (got {trial_format})", key="--trial-format")
     if output is not None:  # refused before any work: nothing is written on an error
         if output.suffix not in (".yaml", ".yml", ".json"):
             raise InputError("output must end in .yaml, .yml or .json", key="-o",
@@ -133,8 +139,8 @@ def compile_cmd(recipe: Path = typer.Argument(..., help="recipe file"),
 
         rel = os.path.relpath(recipe.resolve(), output.resolve().parent)
         trials = trials.model_copy(update={"recipe_file": rel, "overrides": list(set_ or [])})
-        write_atomic(output, dump_trials(trials, "json" if output.suffix == ".json" else "yaml"),
-                     force=force, inputs=[("recipe", recipe), ("rig", loaded.rig_path)])
+        text = dumps(trials, "json" if output.suffix == ".json" else "yaml", trial_format)
+        write_atomic(output, text, force=force, inputs=[("recipe", recipe), ("rig", loaded.rig_path)])
     print_summary(trials, output, rig=loaded.rig)
 
 

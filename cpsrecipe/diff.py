@@ -103,8 +103,11 @@ def load_side(file: str | os.PathLike, as_path: Optional[str | os.PathLike] = No
         if _is_trial_list(shown) or _is_trial_list(file):
             import yaml
 
-            data = json.loads(raw) if shown.suffix == ".json" else yaml.safe_load(raw)
-            side.trials = TrialList.model_validate(data)
+            from .trialfile import from_data
+
+            data = json.loads(raw) if shown.suffix == ".json" else \
+                yaml.load(raw, Loader=getattr(yaml, "CSafeLoader", yaml.SafeLoader))
+            side.trials = from_data(data, file=side.name)  # format 1 or 2
         else:
             side.trials = _compile_text(raw, shown)
     except (InputError, InputErrors) as exc:

@@ -7,6 +7,7 @@ Nothing here refers back to expressions: every value is a number.
 from __future__ import annotations
 
 import itertools
+from operator import itemgetter
 from typing import Iterable, Literal, Optional
 
 import numpy as np
@@ -216,9 +217,15 @@ class TrialList(Frozen):
     def usage(self) -> dict[str, dict[str, float]]:
         """Peak usage per axis and quantity over all trials (fraction of the limit)."""
         out: dict[str, dict[str, float]] = {}
+        groups: dict[tuple, list] = {}  # trials by the axes and quantities they name
         for trial in self.trials:
-            for axis, per in trial.usage.items():
+            u = trial.usage
+            groups.setdefault(tuple((a, tuple(per)) for a, per in u.items()), []).append(u)
+        for shape, group in groups.items():  # in the order they first appear, as the keys
+            for axis, quantities in shape:
                 dst = out.setdefault(axis, {})
-                for q, v in per.items():
-                    dst[q] = max(dst.get(q, 0.0), v)
+                per_axis = list(map(itemgetter(axis), group))
+                for q in quantities:
+                    dst[q] = max(dst.get(q, 0.0), max(map(itemgetter(q), per_axis)))
         return out
+

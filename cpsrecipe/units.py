@@ -136,7 +136,40 @@ def parse_quantity(text: str) -> tuple[float, str]:
     if angle:
         dims = dims * type(dims)({"[angle]": angle})
     dims = str(dims)
-    return float(base.magnitude), ("" if dims == "dimensionless" else dims)
+    scale = _decimal_scale(unit_text)
+    value = float(base.magnitude) if scale is None else _scaled(number, scale, base.magnitude)
+    return value, ("" if dims == "dimensionless" else dims)
+
+
+@functools.lru_cache(maxsize=256)
+def _decimal_scale(unit_text: str):
+    """A unit's factor to SI as an exact decimal when it is a short one (cm: 0.01, kHz:
+    1000, min: 60), else None (deg: pi/180; an offset unit such as degC).  With it,
+    ``22.9 cm`` is 0.229, the float nearest the decimal the recipe wrote, not the
+    product 22.9 x 0.01 rounded twice (0.22899999999999998)."""
+    import decimal
+
+    ureg = registry()
+    unit = ureg.parse_units(unit_text)
+    one, two = (float(ureg.Quantity(x, unit).to_base_units().magnitude) for x in (1.0, 2.0))
+    short = f"{one:.12g}"
+    if one == 0 or not math.isclose(two, 2 * one, rel_tol=1e-15) or \
+            not math.isclose(float(short), one, rel_tol=1e-15):
+        return None
+    return decimal.Decimal(short)
+
+
+def _scaled(number: str, scale, fallback=None) -> float:
+    """``number`` (the recipe's decimal text) times a decimal ``scale``, rounded once
+    (an exponent beyond the decimal context's: the float product, as pint makes it)."""
+    import decimal
+
+    try:
+        with decimal.localcontext(decimal.Context(prec=80, traps=[decimal.Overflow,
+                                                                  decimal.InvalidOperation])):
+            return float(decimal.Decimal(number) * scale)
+    except (decimal.DecimalException, ValueError):
+        return float(fallback) if fallback is not None else float(number) * float(scale)
 
 
 def parse_many(numbers: list[str], unit_text: str) -> list[float]:
@@ -148,6 +181,9 @@ def parse_many(numbers: list[str], unit_text: str) -> list[float]:
     if not unit_text:
         return [parse_quantity(n)[0] for n in numbers]
     parse_quantity(f"{numbers[0]} {unit_text}")  # the unit's errors, as for one value
+    scale = _decimal_scale(unit_text)
+    if scale is not None:  # as parse_quantity: the decimal scaled exactly
+        return [_scaled(n, scale) for n in numbers]
     import numpy as np
 
     ureg = registry()

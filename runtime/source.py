@@ -38,6 +38,7 @@ def run_source(path: Path, overrides=()) -> RunSource:
     from ..compiler import compile_recipe
     from ..errors import InputError, Location
     from ..loading import compile_file, load, read_text
+    from ..trialfile import from_data, locator
     from ..yamlsource import parse_yaml
     from .integrity import check_envelope, trial_changes, trial_differences
 
@@ -49,17 +50,14 @@ def run_source(path: Path, overrides=()) -> RunSource:
     if overrides:
         raise InputError("--set applies to recipes; recompile the trial list instead", key="--set")
     data, source = parse_yaml(read_text(path, "trial list"), file=str(path))
-    try:
-        trials = TrialList.model_validate(data)
-    except Exception as exc:  # pydantic ValidationError
-        raise InputError(f"not a valid cps trial list: {str(exc).splitlines()[0]}",
-                         location=Location(str(path), 1, 1)) from None
+    locate = locator(source, data)  # format 2: a trial's own value, else defaults
+    trials = from_data(data, locate, str(path))
     recipe_path = path.parent / trials.recipe_file
     if not trials.recipe_file or not recipe_path.is_file():
         raise InputError(f"the recipe this trial list was compiled from ({trials.recipe_file!r}) "
                          "is not there; the results file must carry the recipe text",
-                         key="recipe_file", location=source.locate(("recipe_file",)))
-    where = source.locate(("recipe_sha256",))
+                         key="recipe_file", location=locate("recipe_file"))
+    where = locate("recipe_sha256")
     loaded = load(recipe_path, trials.overrides)
     if loaded.recipe_sha256 != trials.recipe_sha256 or loaded.rig_sha256 != trials.rig_sha256:
         raise InputError(f"{recipe_path} or its rig changed since this trial list was compiled; "
@@ -70,7 +68,7 @@ def run_source(path: Path, overrides=()) -> RunSource:
     if trials.command_ranges != fresh.command_ranges:
         raise InputError(f"the trial list's command_ranges {trials.command_ranges} differ from a "
                          f"fresh compile of {recipe_path} ({fresh.command_ranges}); recompile it",
-                         key="command_ranges", location=source.locate(("command_ranges",)))
+                         key="command_ranges", location=locate("command_ranges"))
     rig = loaded.rig.driven(trials.command_ranges)  # each axis over its command range
     listed = [t.model_dump(mode="json") for t in trials.trials]
     compiled = [t.model_dump(mode="json") for t in fresh.trials]
@@ -78,10 +76,10 @@ def run_source(path: Path, overrides=()) -> RunSource:
     if diff is not None:  # the compile passed the envelope; an edited trial may not have
         edited = [i for i, a in enumerate(listed)
                   if i >= len(compiled) or trial_changes(a, compiled[i])]
-        check_envelope([trials.trials[i] for i in edited], rig, str(path), source.locate,
+        check_envelope([trials.trials[i] for i in edited], rig, str(path), locate,
                        positions=edited)
         raise InputError(f"the trials differ from a fresh compile of {recipe_path} with its "
                          f"overrides ({diff}); a trial list is not edited by hand: change "
-                         "the recipe and recompile", key="trials", location=source.locate(("trials",)))
+                         "the recipe and recompile", key="trials", location=locate("trials"))
     return RunSource(trials, loaded.recipe_text, loaded.rig_text, rig,
                      loaded.rig_path.parent, envelope_checked=True, origin=str(path))

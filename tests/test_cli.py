@@ -149,7 +149,9 @@ def test_compile_writes_the_trial_list(work):
     assert data["recipe_file"] == "ok.yaml" and data["overrides"] == []
     assert len(data["trials"]) == 12
     assert [t["id"] for t in data["trials"]] == [f"{i:04d}" for i in range(12)]
-    assert data["trials"][0]["label"] == "St=0.2, theta0=5 deg"
+    from cpsrecipe.trialfile import from_data  # format 2: trial 0's label is in defaults
+
+    assert from_data(data).trials[0].label == "St=0.2, theta0=5 deg"
     assert "cli-ok: 12 trials" in proc.stdout
 
 

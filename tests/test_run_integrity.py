@@ -76,7 +76,8 @@ def copy_run(project: Path, name: str, linked: bool = False) -> Path:
 def edited_list(project: Path, name: str, amplitude: str) -> Path:
     path = project / f"{name}.trials.yaml"
     path.unlink(missing_ok=True)
-    out = cps("compile", "sweep.yaml", "-o", path.name, cwd=project)
+    # format 1 (every trial whole); tests/test_trial_format.py edits format 2 lists
+    out = cps("compile", "sweep.yaml", "-o", path.name, "--trial-format", "1", cwd=project)
     assert out.returncode == 0, out.stderr
     text = path.read_text()
     assert text.count(f"amplitude: {AMPLITUDE}") == 4, "the four trials' heave amplitude"

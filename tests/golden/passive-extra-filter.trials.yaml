@@ -24,7 +24,7 @@ trials:
     f: 0.84
     f_n: 0.7
     chord: 0.0762
-    span: 0.22899999999999998
+    span: 0.229
     pivot: 0.25
     U: 0.128
     rho: 998.0
@@ -36,7 +36,7 @@ trials:
   model:
     profile: NACA0012
     chord: 0.0762
-    span: 0.22899999999999998
+    span: 0.229
     pivot: 0.25
   flow:
     U: 0.128
@@ -154,7 +154,7 @@ trials:
     f: 0.84
     f_n: 0.7
     chord: 0.0762
-    span: 0.22899999999999998
+    span: 0.229
     pivot: 0.25
     U: 0.128
     rho: 998.0
@@ -166,7 +166,7 @@ trials:
   model:
     profile: NACA0012
     chord: 0.0762
-    span: 0.22899999999999998
+    span: 0.229
     pivot: 0.25
   flow:
     U: 0.128
