@@ -122,8 +122,6 @@ def test_compile_shows_the_recipes_and_the_kernels_static_moment(tmp_path):
     import sys
     from pathlib import Path
 
-    import yaml
-
     root = Path(__file__).resolve().parents[1]
     cps = Path(sys.executable).parent / "cps"
     out = tmp_path / "ppv.trials.yaml"
@@ -135,8 +133,11 @@ def test_compile_shows_the_recipes_and_the_kernels_static_moment(tmp_path):
     s_kernel = s_recipe - 0.8 * 0.007
     assert (f"theta extra[0] (Y.acceleration cos(theta)): gain {s_recipe:.4g} from the recipe, "
             f"{s_kernel:.4g} in the kernel") in done.stdout
-    term = yaml.safe_load(out.read_text())["trials"][0]["axes"]["theta"]["passive"]["extra"][0]
-    assert term["gain"] == pytest.approx(s_recipe) and term["virtual_gain"] == pytest.approx(s_kernel)
+    from cpsrecipe.runtime.source import run_source
+
+    term = run_source(out).trials.trials[0].axes["theta"].passive.extra[0]   # read back
+    assert term.gain == pytest.approx(s_recipe) and term.virtual_gain == pytest.approx(s_kernel)
+    assert "virtual_gain" in out.read_text()
 
 
 @pytest.mark.parametrize("turns", [True, False])
