@@ -123,3 +123,46 @@ def test_profile_without_a_polar_is_refused_by_name():
         h.make_params(U0, RHO, CHORD, SPAN, 0.0, profile="plate", hydro="dynamic_stall")
     # the other models keep the nine-entry vector for such a profile
     assert h.make_params(U0, RHO, CHORD, SPAN, 0.0, profile="plate").shape == (h.N_PARAMS,)
+
+
+def test_pitching_thrust_moves_to_floryans_scaling():
+    """The section 3.1 foil (NACA 0012, leading-edge pivot, Re 7.6e3 -> the 4e4 table) over
+    the shipped sweep's amplitudes and Strouhal range (theta0 5, 9, 13 deg; St 0.1-0.6 in
+    steps of 0.1): C_T = a St^2 + b with a within 25 % of Floryan et al.'s (2017) c6 = 2.55
+    that the paper's measurements follow, where thin-airfoil theory (Garrick, the theodorsen
+    model) gives 4.4."""
+    p = h.make_params(U0, RHO, CHORD, SPAN, 0.0, profile="NACA0012", nu=1e-6, cd0=0.0)
+    st2, cts = [], []
+    for deg in (5.0, 9.0, 13.0):
+        theta0 = math.radians(deg)
+        for st in (0.1, 0.2, 0.3, 0.4, 0.5, 0.6):
+            k = math.pi * st / (2 * math.sin(theta0))
+            t, dt, w, period = periodic_time(k, U0, CHORD, steps_per_cycle=100, settle_s=60.0)
+            loads = run(DS, p, harmonic(t, 2, theta0, w), dt)
+            cts.append(loads[last_cycles(t, period), h.L_FX].mean() / q_dyn())
+            st2.append(st * st)
+    a, b = np.polyfit(st2, cts, 1)
+    assert a == pytest.approx(2.55, rel=0.25)
+    garrick = [garrick_ct_pitch(math.pi * 0.4 / (2 * math.sin(math.radians(d))), 0.0,
+                                math.radians(d)) / 0.16 for d in (5.0, 9.0, 13.0)]
+    assert min(garrick) > 4.0                       # the inviscid slope it replaces
+    assert b < 0.0                                   # the drag offset
+
+
+def test_eh_baseline_fits_the_sensor_the_paper_used(tmp_path):
+    """Section 4.1.1 ran eh-baseline (theta0 = 75 deg) on the rig: with the stall model the
+    simulated peak Mx stays inside the SI-40-2's +-2 N m (theodorsen: 157 %), so
+    `cps check --preflight` passes; the recipe and rig file are the shipped ones."""
+    import re
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    cps = str(Path(sys.executable).with_name("cps"))
+    out = subprocess.run([cps, "check", "--preflight", str(root / "recipes" / "eh-baseline.yaml"),
+                          "--set", "simulation.hydro=dynamic_stall"], capture_output=True,
+                         text=True, timeout=900, cwd=tmp_path)
+    assert out.returncode == 0, out.stdout + out.stderr
+    use = dict(re.findall(r"(Fx|Fy|Fz|Mx|My|Mz) (\d+) %", out.stdout))
+    assert int(use["Mx"]) < 100 and int(use["Fy"]) < 100, out.stdout
