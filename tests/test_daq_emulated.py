@@ -63,7 +63,9 @@ def project(tmp_path: Path) -> Path:
     return tmp_path
 
 
-def cps(*args, cwd: Path, timeout=120) -> subprocess.CompletedProcess:
+def cps(*args, cwd: Path, timeout=600) -> subprocess.CompletedProcess:
+    """A real cps process; the timeout covers numba compiling first (a minute or two on a
+    busy machine, after any change under runtime/), which is not what a test here times."""
     return subprocess.run([CPS, *map(str, args)], cwd=cwd, capture_output=True, text=True,
                           timeout=timeout)
 

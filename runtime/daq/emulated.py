@@ -59,7 +59,8 @@ from .hardware import (HardwareError, HardwareTimeout, RigFault, RigIO, TriggerE
 
 THETA, Z = 3, 2
 SPIN_S = 0.0002        # the last 0.2 ms before a sample is due are spun, not slept
-MAX_CATCHUP_S = 5.0    # after a long idle, the plant (at rest) skips ahead
+MAX_CATCHUP_S = 0.5    # after a longer idle the plant (at rest: the servos settle within their lag)
+                       # skips ahead; catching up 5 s took 30 ms at SCHED_FIFO, CPU 1 starved
 LOG_ENTRIES = 200_000    # the hardware log keeps the last ~40 s of a 1 kHz loop
 
 
@@ -294,9 +295,16 @@ class EmulatedFT:
         self.last_lateness = 0.0
 
     def start(self) -> None:
+        """The acquisition starts now, as a DAQmx task does: its first window ends one step
+        later.  The plant's idle time since its last call is computed first, until caught
+        up: computing it is the emulator's cost, not the rig's, and charged to the loop it
+        made the first read late by the catch-up's duration (15 ms after a cold start),
+        so that the loop burst through a move's first commands, a jump of the position."""
         e = self.emu
         with e.lock:
             e.advance()
+            while e.j < int((time.perf_counter() - e.t_origin) / e.dt):
+                e.advance()        # the steps that fell due while the last ones were computed
             e.acquiring = True
             e.produced = e.consumed = 0
             e.acq_step0 = e.j
