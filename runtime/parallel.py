@@ -23,7 +23,8 @@ from typing import Callable, Iterable, Iterator, Optional
 from ..rig import Rig
 from ..trials import Trial
 from . import forkserver
-from .store import PlacedPart, ResultsError, TrialPart, TrialRecord, build_part, place_part
+from .store import (PlacedPart, ResultsError, TrialPart, TrialRecord, build_part, place_part,
+                    trial_record)
 from .supervisor import Run, RunStopped, TrialOutcome, supervise
 
 
@@ -63,8 +64,6 @@ def _backend(rig_json: str, rig_dir: str, seed: int, backend: str, raw_volts: bo
 
 def run_task(task: TrialTask) -> TaskResult:
     """Run one trial through the supervisor in this process (a worker)."""
-    from .runner import trial_record
-
     rig, be = _backend(task.rig_json, task.rig_dir, task.seed, task.backend, task.log == "full")
     trial = Trial.model_validate_json(task.trial_json)
     outcomes: list[TrialOutcome] = []
