@@ -16,7 +16,6 @@ simulates every trial).
 from __future__ import annotations
 
 import argparse
-import math
 import re
 import sys
 import tempfile
@@ -26,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
 
-def preflight_report(src, path: Path):
+def preflight_report(src):
     """The preflight of ``src``, again with the DAQ's range widened where it saturates."""
     from cpsrecipe.runtime.preflight import preflight
 
@@ -60,7 +59,7 @@ def fitted_errors(name: str) -> str:
 
 def row(path: Path) -> list[str]:
     from cpsrecipe.command_ranges import range_report
-    from cpsrecipe.rig import AXES, LOAD_CHANNELS
+    from cpsrecipe.rig import AXES
     from cpsrecipe.runtime.source import run_source
 
     src = run_source(path)
@@ -69,7 +68,7 @@ def row(path: Path) -> list[str]:
     threshold = rig.limits.passive_min_gain_margin
     margins = ", ".join(f"{a} {threshold / u['stability']:.2f}" for a, u in usage.items()
                         if u.get("stability")) or "-"
-    report = preflight_report(src, path)
+    report = preflight_report(src)
     motion = []
     for name in AXES:
         peaks = [p for p in report.peaks if p.axis == name]
@@ -87,7 +86,6 @@ def row(path: Path) -> list[str]:
     chosen = re.match(r"theta: (\w+) \(", theta)
     chosen = chosen.group(1) if chosen else "the rig's one map"
     resolution = f"{worst.group(1)}° ({chosen})" if worst else theta
-    assert len(LOAD_CHANNELS) == len(ch.use)
     return [path.stem, fitted_errors(path.stem), margins, ", ".join(motion) or "nothing moves",
             channels, resolution]
 
