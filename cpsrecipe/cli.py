@@ -85,11 +85,13 @@ def check(recipes: List[Path] = typer.Argument(..., help="recipe files"),
 
     problems: list[str] = []
     for path in recipes:
+        warnings: list = []
         try:
-            _, trials = compile_file(path, set_ or [])
+            _, trials = compile_file(path, set_ or [], warnings)
         except (InputError, InputErrors) as exc:
             problems.append(str(exc))
             continue
+        _warn(warnings)
         if preflight:
             from .runtime.preflight import preflight as run_preflight
             from .runtime.process import settle_for_run
@@ -131,7 +133,9 @@ def compile_cmd(recipe: Path = typer.Argument(..., help="recipe file"),
             raise InputError("output must end in .yaml, .yml or .json", key="-o",
                              location=Location(str(output)))
         check_output(output, force=force, inputs=recipe_inputs(recipe))
-    loaded, trials = compile_file(recipe, set_ or [])
+    warnings: list = []
+    loaded, trials = compile_file(recipe, set_ or [], warnings)
+    _warn(warnings)
     from .summary import print_summary
 
     if output is not None:
@@ -142,6 +146,13 @@ def compile_cmd(recipe: Path = typer.Argument(..., help="recipe file"),
         text = dumps(trials, "json" if output.suffix == ".json" else "yaml", trial_format)
         write_atomic(output, text, force=force, inputs=[("recipe", recipe), ("rig", loaded.rig_path)])
     print_summary(trials, output, rig=loaded.rig)
+
+
+def _warn(warnings) -> None:
+    """The compiler's warnings of a recipe that compiles: stderr, one line each; the
+    exit code stays 0 (a recording window that overlaps a ramp, cpsrecipe/ramps.py)."""
+    for w in warnings:
+        _err(str(w))
 
 
 def recipe_inputs(source: Path) -> list[tuple[str, Optional[Path]]]:

@@ -16,12 +16,12 @@ from typing import Any, Optional
 
 import numpy as np
 
-from . import command_ranges, envelope, units
+from . import command_ranges, envelope, ramps, units
 from . import budget
 from .coupling import payload_coupling
 from .errors import InputError, InputErrors, close_matches
-from .expressions import (CONSTANTS, FUNCTIONS, RESERVED_WORDS, ExpressionError, evaluate,
-                          names_in)
+from .expressions import (CONSTANTS, FUNCTIONS, RESERVED_WORDS, ExpressionError, dimension_of,
+                          evaluate, names_in)
 from .recipe import MAX_CUTOFF_FRACTION, AxisModes, Range, Recipe
 from .rig import AXES, Rig, payload_mass
 from .sweep import (SweepError, SweepValue, count_trials, expand, list_values, range_values,
@@ -55,7 +55,10 @@ class _Compiler:
         self.recipe = recipe
         self.rig = rig
         self.errors: list[InputError] = []
+        self.warnings: list[InputError] = []   # the recipe compiles; said on stderr
         self.ns: dict[str, np.ndarray] = {}
+        self.dims: dict[str, Optional[units.Dimension]] = {}  # each name's, for the keys
+        self.defined: dict[str, str] = {}                      # each name's key path
         self.n = 1
         self.labels: list[str] = []
         self.ids: list[str] = []
@@ -80,6 +83,8 @@ class _Compiler:
             except ExpressionError as exc:
                 self.error(path, str(exc))
                 raise _Failed from None
+            if dim is not None and ns is self.ns:
+                self.check_dimension(value, dim, path)
         else:
             try:
                 out = units.to_si(value, dim)
@@ -93,6 +98,39 @@ class _Compiler:
             self.error(path, f"{self.trial_ref(i)}: {value!r} is {col[i]} (not a finite number)")
             raise _Failed
         return col
+
+    def dimension(self, value, path: str) -> Optional[units.Dimension]:
+        """The dimension of a raw value (number, quantity or expression) from the names'
+        (``self.dims``); a sum of two dimensions is an error at ``path``."""
+        d = units.dimension_of_value(value)
+        if d is not None or not isinstance(value, str):
+            return d
+        try:
+            return dimension_of(value, self.dims)
+        except ExpressionError as exc:
+            self.error(path, str(exc))
+            raise _Failed from None
+
+    def check_dimension(self, value: str, dim: Dim, path: str) -> None:
+        """An expression at a key has the key's dimension (README: each key checks its
+        dimension, through params and derive as written directly)."""
+        d = self.dimension(value, path)
+        if units.fits(d, dim):
+            return
+        name = value.strip()
+        where = self.defined.get(name)
+        origin = f" ({where} at {self.recipe.source.locate(where)})" if where else ""
+        self.error(path, f"expected {dim} (e.g. {dim.example!r}, {units.dimension_of_dim(dim)}), "
+                   f"got {value!r}, which is {units.describe(d)}{origin}")
+        raise _Failed
+
+    def name_dimension(self, name: str, value, path: str) -> None:
+        """Record a defined name's dimension (None where it cannot be known)."""
+        self.defined.setdefault(name, path)
+        try:
+            self.dims[name] = self.dimension(value, path)
+        except _Failed:
+            self.dims[name] = None
 
     def positive(self, col: np.ndarray, path: str, what: str, *, allow_zero=False) -> None:
         bad = col < 0 if allow_zero else col <= 0
@@ -137,6 +175,7 @@ class _Compiler:
             col = self.guarded(self.resolve, value, None, f"params.{name}")
             if col is not None:
                 self.guarded(self.define, name, col, f"params.{name}")
+                self.name_dimension(name, value, f"params.{name}")
         # count first: nothing is expanded (a range of 10^7 PIV planes) before the limit
         n_planes = self.piv_plane_count()
         total = count_trials(r.sweep) * max(n_planes, 1)
@@ -184,9 +223,11 @@ class _Compiler:
                     self.error(path, str(exc))
                     continue
             self.guarded(self.define, name, col, path)
+            self.sweep_dimension(name, path)
         if planes:
             labels.append([f"plane={p}" for p in self.plane])
             self.ns["piv_plane"] = np.array(self.plane, dtype=float)
+            self.dims["piv_plane"] = units.PURE
         self.labels = [", ".join(lab) for lab in zip(*labels)] if labels else [""] * self.n
         self.sweep_names = list(exp.names)
         self.planes = planes
@@ -198,7 +239,9 @@ class _Compiler:
             col = self.guarded(self.resolve, value, dim, f"{section}.{name}")
             if col is not None:
                 self.guarded(self.define, name, col, f"{section}.{name}")
+            self.dims[name] = units.dimension_of_dim(dim)
         for name, dim in (("rho", units.DENSITY), ("nu", None)):
+            self.dims[name] = units.dimension_of_dim(dim or units.KINEMATIC_VISCOSITY)
             value = getattr(f, name)
             if value is None:
                 if name not in self.ns:
@@ -211,6 +254,7 @@ class _Compiler:
             col = self.guarded(self.resolve, value, None, f"derive.{name}")
             if col is not None:
                 self.guarded(self.define, name, col, f"derive.{name}")
+                self.name_dimension(name, value, f"derive.{name}")
         for name, path, what in (("chord", "model.chord", "chord"),
                                  ("span", "model.span", "span")):
             if name in self.ns:
@@ -220,6 +264,27 @@ class _Compiler:
         if "rho" in self.ns:
             self.guarded(self.positive, self.ns["rho"], "flow.rho", "density")
         return list(range(self.n))
+
+    def sweep_dimension(self, name: str, path: str) -> None:
+        """A sweep variable's dimension, from its values as written (all alike, or
+        plain numbers among them)."""
+        spec = self.recipe.sweep.grid.get(name, self.recipe.sweep.zip.get(name))
+        values = [spec.from_, spec.to, spec.step] if isinstance(spec, Range) else list(spec)
+        out: Optional[units.Dimension] = units.PURE
+        self.defined.setdefault(name, path)
+        try:
+            for i, v in enumerate(values):
+                d = self.dimension(v, path)
+                out = None if out is None or d is None else \
+                    out if d.pure else d if out.pure or out.base == d.base else False
+                if out is False:
+                    self.error(path, f"the values of {name!r} are of two dimensions: "
+                               f"{units.describe(self.dimension(values[0], path))} and "
+                               f"{units.describe(d)} ({v!r})")
+                    raise _Failed
+        except _Failed:
+            out = None
+        self.dims[name] = out
 
     def piv_plane_count(self) -> int:
         """The number of PIV planes, without making them (0 without PIV)."""
@@ -416,7 +481,26 @@ class _Compiler:
             self.error(path, f"{who}: {text}{at}{also}")
         for trial, u in zip(trials, use):  # the records are still the compiler's own
             trial.usage.update(u)
+        if not self.errors:
+            self.ramp_warnings(axis_cols, timing)
         return trials
+
+    def ramp_warnings(self, axis_cols, timing) -> None:
+        """A recording window the recipe sets (skip_cycles, cycles) that overlaps a
+        trajectory's ramp (ramps.py): a warning.  Without them the whole motion is
+        recorded, ramps and all, as asked."""
+        if not {"skip_cycles", "cycles"} & self.recipe.trial.model_fields_set:
+            return
+        for axis in AXES:
+            spec = self.recipe.axes[axis]
+            if spec.active is None or "active" not in axis_cols[axis] or not (
+                    spec.start_mode == "active" or any(s.to == "active" for s in spec.switches)):
+                continue
+            for key, text in ramps.recording_warnings(axis, spec.active.trajectory,
+                                                      axis_cols[axis]["active"], timing,
+                                                      self.ids, self.recipe.trial):
+                self.warnings.append(InputError(text, key=key,
+                                                location=self.recipe.source.locate(key)))
 
     def bounded_cost(self, axis_cols, timing) -> None:
         """Refuse, before anything is sampled, what the memory budget (budget.py) cannot
@@ -706,17 +790,7 @@ def _bitwise_constant(values: list[float]) -> bool:
     return bool(np.all(bits == bits[0]))
 
 
-def _id_list(ids: list[str]) -> str:
-    """``0001, 0002, 0003, 0007`` -> ``0001-0003, 0007``."""
-    out, run = [], [ids[0]]
-    for tid in ids[1:]:
-        if int(tid) == int(run[-1]) + 1:
-            run.append(tid)
-        else:
-            out.append(run)
-            run = [tid]
-    out.append(run)
-    return ", ".join(r[0] if len(r) == 1 else f"{r[0]}-{r[-1]}" for r in out)
+_id_list = envelope.id_list  # runtime/preflight.py imports it from here
 
 
 def names_in_trajectory(spec) -> set[str]:
@@ -742,8 +816,10 @@ def _no_cycle_collection():
 
 
 def compile_recipe(recipe: Recipe, rig: Rig, *, recipe_sha256: str = "",
-                   rig_sha256: str = "") -> TrialList:
-    """Compile ``recipe`` for ``rig``; raise :class:`InputErrors` listing every problem."""
+                   rig_sha256: str = "", warnings: Optional[list] = None) -> TrialList:
+    """Compile ``recipe`` for ``rig``; raise :class:`InputErrors` listing every problem.
+    ``warnings``, a list, receives what compiles but deserves a word (an
+    :class:`InputError` each: a recording window that overlaps a ramp)."""
     c = _Compiler(recipe, rig)
     c.command_ranges = {}
     try:
@@ -754,6 +830,8 @@ def compile_recipe(recipe: Recipe, rig: Rig, *, recipe_sha256: str = "",
         trials = []
     if c.errors:
         raise InputErrors(c.errors)
+    if warnings is not None:
+        warnings.extend(c.warnings)
     return TrialList.trusted(format=FORMAT, format_version=FORMAT_VERSION, recipe=recipe.recipe,
                              description=recipe.description, recipe_sha256=recipe_sha256,
                              rig=rig.rig, rig_sha256=rig_sha256, control_rate=rig.control_rate,

@@ -503,31 +503,66 @@ active_acceleration = _peak_rule("acceleration", 3, "max_acceleration",
                                  lambda rot: "angular acceleration" if rot else "acceleration")
 
 
+AT_REST_FIX = ("a motion must start and end at rest: give the sine ramp_cycles (n cycles of "
+               "spin-up and spin-down, each 2n periods long), use ramped_sine, or start a "
+               "cosine (or a sine at phase 90 deg) and stop it after whole cycles")
+
+
 def active_start_stop(ctx: Context) -> Iterator[Violation]:
     """The motion starts and ends at rest: a velocity step v between HOLD and the
-    trajectory is an acceleration v / dt within one control step."""
+    trajectory is an acceleration v / dt within one control step.  One cause, said
+    once per axis: the trial with the largest step, and how many (which) trials step."""
     dt = ctx.rig.dt
     for name, axis, idx, pk in _active_axes(ctx):
         limit = axis.max_acceleration * (1 + 1e-9)
         stepping = (np.abs(pk.v_start) / dt > limit) | (np.abs(pk.v_end) / dt > limit)
+        found = []  # (largest step, trial position, [(when, speed, t)])
         for j in np.flatnonzero(stepping).tolist():
             i = int(idx[j])
             trial = ctx.trials[i]
             tl, plan = trial.timeline, trial.axes[name]
             events = mode_events(plan, tl.duration, tl.duration + tl.settle_after)
             final = events[-1].to if events else plan.start_mode
-            unit, k = _units(axis.rotary)["speed"]
-            aunit, _ = _units(axis.rotary)["acceleration"]
-            for when, mode, speed, t in (
+            ends = [(when, abs(speed), t) for when, mode, speed, t in (
                     ("starts", plan.start_mode, pk.v_start[j], tl.settle_before),
-                    ("stops", final, pk.v_end[j], tl.settle_before + tl.duration)):
-                if mode == "active" and abs(speed) / dt > limit:
-                    yield Violation(
-                        f"axes.{name}.active",
-                        f"{name} {when} with a velocity step of {fmt(abs(speed), unit, k)} "
-                        f"({fmt(abs(speed) / dt, aunit, k)} within one control step, limit "
-                        f"{fmt(axis.max_acceleration, aunit, k)}); start and end at rest: "
-                        "ramp_cycles, ramped_sine or a cosine phase", t, i)
+                    ("stops", final, pk.v_end[j], tl.settle_before + tl.duration))
+                    if mode == "active" and abs(speed) / dt > limit]
+            if ends:
+                found.append((max(s for _, s, _ in ends), i, ends))
+        if not found:
+            continue
+        _, worst, ends = max(found, key=lambda f: (f[0], -f[1]))
+        unit, k = _units(axis.rotary)["speed"]
+        aunit, _ = _units(axis.rotary)["acceleration"]
+        whens = {w for *_, e in found for w, _, _ in e}
+        verb = "starts and stops" if len(whens) == 2 else next(iter(whens))
+        steps = " and ".join(f"{fmt(s, unit, k)} at t={t:.3f} s" for _, s, t in ends)
+        largest = max(s for _, s, _ in ends)
+        ids = [ctx.trials[i].id for _, i, _ in sorted(found, key=lambda f: f[1])]
+        where = "" if len(ids) == 1 else \
+            f", the largest of {len(ids)} trials that do ({id_list(ids, most=6)})"
+        yield Violation(
+            f"axes.{name}.active",
+            f"{name} {verb} with a velocity step: {steps} ({fmt(largest / dt, aunit, k)} "
+            f"within one control step, limit {fmt(axis.max_acceleration, aunit, k)}){where}; "
+            + AT_REST_FIX, None, worst)
+
+
+def id_list(ids: list[str], most: Optional[int] = None) -> str:
+    """``0001, 0002, 0003, 0007`` -> ``0001-0003, 0007``; with ``most``, at most that
+    many runs, then how many trials more."""
+    out, run = [], [ids[0]]
+    for tid in ids[1:]:
+        if int(tid) == int(run[-1]) + 1:
+            run.append(tid)
+        else:
+            out.append(run)
+            run = [tid]
+    out.append(run)
+    shown = out if most is None else out[:most]
+    text = ", ".join(r[0] if len(r) == 1 else f"{r[0]}-{r[-1]}" for r in shown)
+    rest = sum(len(r) for r in out[len(shown):])
+    return text + (f" and {rest} more" if rest else "")
 
 
 def command_frequency(ctx: Context) -> Iterator[Violation]:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import functools
 import math
-from typing import Any, Mapping
+from typing import Any, Mapping, Optional
 
 import numpy as np
 from jinja2 import StrictUndefined, TemplateSyntaxError, meta, nodes
@@ -29,7 +29,7 @@ from jinja2.parser import Parser
 from jinja2.sandbox import SandboxedEnvironment
 
 from .errors import close_matches
-from .units import MAX_MAGNITUDE
+from .units import MAX_MAGNITUDE, PURE, Dimension, describe
 
 MAX_LENGTH = 2000  # characters in one expression
 MAX_NESTING = 50   # bracket depth in one expression
@@ -205,7 +205,7 @@ def _compile_checked(source: str):
     (expr,) = output.nodes
     body = nodes.Template([nodes.Assign(nodes.Name("result", "store"), expr, lineno=1)],
                           lineno=1)
-    return TemplateExpression(env.from_string(body), False), names
+    return TemplateExpression(env.from_string(body), False), names, expr
 
 
 def names_in(source: str) -> frozenset[str]:
@@ -220,7 +220,7 @@ def evaluate(source: str, namespace: Mapping[str, Any]):
     :class:`ExpressionError` for unknown names, disallowed constructs and
     non-numeric or non-finite results.
     """
-    fn, names = _compile(source)
+    fn, names, _ = _compile(source)
     scope = {**CONSTANTS, **FUNCTIONS}
     missing = [n for n in sorted(names) if n not in namespace and n not in scope]
     if missing:
@@ -267,3 +267,93 @@ def _as_number(value, source: str):
             raise ExpressionError(f"{source!r} gives {worst:.3g}, beyond {MAX_MAGNITUDE:.0e}")
         return value
     raise ExpressionError(f"{source!r} does not give a number (got {type(value).__name__})")
+
+
+# --- dimensions ------------------------------------------------------------------------------
+_PURE_RESULT = {"sin", "cos", "tan", "exp", "log", "asin", "acos", "atan", "atan2", "radians",
+                "degrees", "ramp_phase"}   # a ratio (or an angle: a ratio in SI)
+_SAME = {"abs", "floor", "ceil"}
+
+
+def dimension_of(source: str, dims: Mapping[str, Optional[Dimension]]) -> Optional[Dimension]:
+    """The dimension of an expression from its names' (``dims``; None: not known), e.g.
+    ``St * U / (2 * chord * sin(theta0))`` is a frequency.  Numbers in it are plain; a
+    sum of two different dimensions raises :class:`ExpressionError` naming both.  None
+    where it cannot be known (a power by a name, an unknown name)."""
+    expr = _compile(source)[2]
+    return _dim(expr, dims, source)
+
+
+def _sum(a, b, source, what="adds"):
+    if a is None or b is None:
+        return None
+    if a.pure:
+        return Dimension(b.base, b.pure)
+    if b.pure or a.base == b.base:
+        return a
+    raise ExpressionError(f"{source!r} {what} {describe(a)} and {describe(b)}")
+
+
+def _dim(node, dims, source) -> Optional[Dimension]:
+    if isinstance(node, nodes.Const):
+        return PURE
+    if isinstance(node, nodes.Name):
+        if node.name in dims:
+            return dims[node.name]
+        return PURE if node.name in CONSTANTS else None
+    if isinstance(node, (nodes.Neg, nodes.Pos)):
+        return _dim(node.node, dims, source)
+    if isinstance(node, (nodes.Add, nodes.Sub)):
+        return _sum(_dim(node.left, dims, source), _dim(node.right, dims, source), source)
+    if isinstance(node, (nodes.Mul, nodes.Div, nodes.FloorDiv)):
+        a, b = _dim(node.left, dims, source), _dim(node.right, dims, source)
+        if a is None or b is None:
+            return None
+        return a * b if isinstance(node, nodes.Mul) else a / b
+    if isinstance(node, nodes.Mod):
+        return _dim(node.left, dims, source)
+    if isinstance(node, nodes.Pow):
+        a, b = _dim(node.left, dims, source), _dim(node.right, dims, source)
+        if a is None or b is None:
+            return None
+        if not a.base:
+            return Dimension((), a.pure and b.pure)
+        k = _constant(node.right)
+        return a.power(k) if k is not None else None
+    if isinstance(node, nodes.Call) and isinstance(node.node, nodes.Name):
+        args = [_dim(arg, dims, source) for arg in node.args]
+        name = node.node.name
+        if name in _PURE_RESULT:
+            return PURE
+        if name == "sqrt" and len(args) == 1:
+            return None if args[0] is None else args[0].power(0.5)
+        if name in _SAME and len(args) == 1:
+            return args[0]
+        if name in ("min", "max") and args:
+            out = args[0]
+            for a in args[1:]:
+                out = _sum(out, a, source, what=f"compares ({name})")
+            return out
+    return None
+
+
+def _constant(node) -> Optional[float]:
+    """The value of a numeric constant exponent (``2``, ``-0.5``, ``(1/3)``), else None."""
+    try:
+        value = evaluate(_source_of(node), {})
+    except (ExpressionError, ValueError):
+        return None
+    return float(value) if isinstance(value, float) else None
+
+
+def _source_of(node) -> str:
+    """A constant sub-expression's text, for :func:`_constant` (names give '?')."""
+    if isinstance(node, nodes.Const):
+        return repr(float(node.value))
+    if isinstance(node, (nodes.Neg, nodes.Pos)):
+        return ("-" if isinstance(node, nodes.Neg) else "") + "(" + _source_of(node.node) + ")"
+    ops = {nodes.Add: "+", nodes.Sub: "-", nodes.Mul: "*", nodes.Div: "/", nodes.Pow: "**"}
+    for cls, op in ops.items():
+        if type(node) is cls:
+            return f"({_source_of(node.left)}) {op} ({_source_of(node.right)})"
+    return "?"

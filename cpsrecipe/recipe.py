@@ -30,7 +30,11 @@ AxisName = Literal["X", "Y", "Z", "theta"]
 class Model(Strict):
     """The test article (paper sections 3-4). ``pivot`` is p/c from the leading edge."""
 
-    profile: str = Field(description="e.g. NACA0012, NACA0018, plate")
+    profile: str = Field(description="the section, any text, recorded with the results (e.g. "
+                         "NACA0012, NACA0018, plate); the simulator's dynamic_stall flow model "
+                         "reads a polar for NACA0012 (the NACA 0015 table), NACA0015 and "
+                         "NACA0018 (case, spaces, dashes and underscores aside); its other "
+                         "models use only chord, span and pivot")
     chord: Value
     span: Value
     pivot: Value = 0.0
@@ -166,7 +170,9 @@ class Passive(Strict):
                                              "kg m^2")
     damping: Value = 0.0
     stiffness: Value = 0.0
-    load: Optional[Literal["Fx", "Fy", "Fz", "Mx", "My", "Mz"]] = None
+    load: Optional[Literal["Fx", "Fy", "Fz", "Mx", "My", "Mz"]] = Field(
+        None, description="the F/T channel that drives the axis; default: the axis's own, "
+        "X: Fx, Y: Fy, Z: Fz, theta: Mz (in the frame of 'frame')")
     frame: Literal["lab", "sensor"] = Field("lab", description="frame of the driving load")
     extra: list[ExtraTerm] = Field(default_factory=list)
     filter: Optional[ForceFilter] = None

@@ -37,17 +37,24 @@ class TrajectorySpec(Strict):
     DIMS: ClassVar[dict[str, str]] = {}
 
 
+RAMP_CYCLES = ("n oscillations of spin-up at the start and of spin-down at the end, each "
+               "lasting 2n periods of the frequency (the phase rate rises linearly from rest, "
+               "as in eq. 9): ramp_cycles 2 at 1 Hz spins up over 4 s; 0: no ramp, so the "
+               "motion must start and end at rest by itself (a cosine over whole cycles)")
+
+
 class SineSpec(TrajectorySpec):
     """x = offset + amplitude * sin(psi + phase), psi = 2 pi f t -- or, with
     ``ramp_cycles`` n > 0, the phase of :func:`ramp_phase`, which starts and ends
-    the motion at rest over n cycles each."""
+    the motion at rest: n cycles each, lasting 2n periods (T = 2 n / f).  Without a
+    ramp a sine starts moving at full speed, a velocity step the check refuses."""
 
     trajectory: Literal["sine"]
     amplitude: Value
     frequency: Value
     phase: Value = 0.0
     offset: Value = 0.0
-    ramp_cycles: Value = 0
+    ramp_cycles: Value = Field(0, description=RAMP_CYCLES)
     DIMS: ClassVar = {"amplitude": "position", "frequency": "frequency", "phase": "angle",
                       "offset": "position", "ramp_cycles": "count"}
 
@@ -65,8 +72,9 @@ class RampedSineSpec(TrajectorySpec):
     trajectory: Literal["ramped_sine"]
     amplitude: Value
     frequency: Value
-    ramp_cycles: Value = 3
-    cycles: Value = 30
+    ramp_cycles: Value = Field(3, description="n_r chirped oscillations of ramp-up and of "
+                               "ramp-down, each lasting 2 n_r periods (eq. 9: 3 take 6 / f)")
+    cycles: Value = Field(30, description="n_s steady cycles between the ramps")
     offset: Value = 0.0
     DIMS: ClassVar = {"amplitude": "position", "frequency": "frequency",
                       "ramp_cycles": "count", "cycles": "count", "offset": "position"}
@@ -81,7 +89,7 @@ class OrbitSpec(TrajectorySpec):
     frequency: Value
     phase: Value = 0.0
     offset: Value = 0.0
-    ramp_cycles: Value = 0
+    ramp_cycles: Value = Field(0, description=RAMP_CYCLES)
     DIMS: ClassVar = {"radius": "position", "frequency": "frequency", "phase": "angle",
                       "offset": "position", "ramp_cycles": "count"}
 

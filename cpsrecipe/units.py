@@ -174,8 +174,9 @@ def _scaled(number: str, scale, fallback=None) -> float:
 
 def parse_many(numbers: list[str], unit_text: str) -> list[float]:
     """``[parse_quantity(f"{n} {unit_text}")[0] for n in numbers]`` with the unit read
-    once: pint converts the whole array with the same arithmetic per element (the
-    same floats, bit for bit), so a 100,000-value sweep range costs one parse."""
+    once: a decimal scale or pint's conversion of the whole array does the same
+    arithmetic per element (the same floats, bit for bit), so a 100,000-value sweep
+    range costs one parse."""
     if not numbers:
         return []
     if not unit_text:
@@ -238,3 +239,107 @@ def format_si(value: float, unit: str) -> str:
     else:
         v = value
     return f"{v:.4g} {unit}".strip()
+
+
+# --- dimensions carried through params and derive -------------------------------------------
+@dataclass(frozen=True)
+class Dimension:
+    """The physical dimension of a recipe value, as it flows through expressions:
+    ``base`` pint's base dimensions and exponents, sorted, angle left out (an angle is a
+    ratio in SI: ``2 pi f`` is a frequency, ``I (2 pi f_n)^2`` a torsional stiffness);
+    ``pure`` for a plain number and whatever only plain numbers make (``0.5``, a ratio
+    parameter ``f_red: 0.5``, ``sin(x)``): written in SI, it fits any key, as a plain
+    number written at the key does."""
+
+    base: tuple = ()
+    pure: bool = False
+
+    def __mul__(self, other: "Dimension") -> "Dimension":
+        return self._combine(other, 1.0)
+
+    def __truediv__(self, other: "Dimension") -> "Dimension":
+        return self._combine(other, -1.0)
+
+    def _combine(self, other: "Dimension", sign: float) -> "Dimension":
+        exps = dict(self.base)
+        for name, e in other.base:
+            exps[name] = exps.get(name, 0.0) + sign * e
+        return Dimension(_normal(exps), self.pure and other.pure)
+
+    def power(self, k: float) -> "Dimension":
+        return Dimension(_normal({n: e * k for n, e in self.base}), self.pure)
+
+    def __str__(self) -> str:
+        if not self.base:
+            return "a plain number" if self.pure else "dimensionless"
+        up = [f"{n}" + (f"^{_exp(e)}" if e != 1 else "") for n, e in self.base if e > 0]
+        down = [f"{n}" + (f"^{_exp(-e)}" if e != -1 else "") for n, e in self.base if e < 0]
+        under = "" if not down else f" / {down[0]}" if len(down) == 1 else f" / ({' '.join(down)})"
+        return (" ".join(up) or "1") + under
+
+
+def _exp(e: float) -> str:
+    return f"{e:g}"
+
+
+def _normal(exps: dict) -> tuple:
+    return tuple(sorted((n, float(e)) for n, e in exps.items() if abs(e) > 1e-12))
+
+
+PURE = Dimension((), True)
+DIMENSIONLESS = Dimension(())
+
+
+@functools.lru_cache(maxsize=1024)
+def dimension_of_quantity(text: str) -> Dimension:
+    """The :class:`Dimension` of ``"7.62 cm"`` (a plain number: :data:`PURE`)."""
+    if is_number_text(text):
+        return PURE
+    m = _QUANTITY_RE.match(text)
+    if not m:
+        raise UnitError(f"{text!r} is not a number or '<number> <unit>'")
+    _check_tokens(m.group(2))
+    ureg = registry()
+    try:
+        dims = ureg.parse_units(m.group(2)).dimensionality
+    except Exception as exc:  # pint's errors are many; all mean "bad unit"
+        raise UnitError(f"cannot read unit {m.group(2)!r}: {exc}") from None
+    return Dimension(_normal({n: e for n, e in dims.items() if n != "[angle]"}))
+
+
+def dimension_of_value(value) -> Dimension | None:
+    """A number (:data:`PURE`) or quantity string's dimension; None for what is neither
+    (an expression: cpsrecipe.expressions.dimension_of)."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return PURE
+    if isinstance(value, str) and (looks_like_quantity(value) or is_number_text(value)):
+        try:
+            return dimension_of_quantity(value.strip())
+        except UnitError:
+            return None
+    return None
+
+
+def dimension_of_dim(dim: Dim) -> Dimension:
+    """What a key expects, as a :class:`Dimension` (its example's)."""
+    return dimension_of_quantity(dim.example)
+
+
+KINEMATIC_VISCOSITY = Dim("a kinematic viscosity", "1e-6 m^2/s")
+KNOWN_DIMS = (LENGTH, TIME, FREQUENCY, SPEED, ACCELERATION, MASS, INERTIA, FORCE, DENSITY,
+              VOLTAGE, LIN_STIFFNESS, ROT_STIFFNESS, LIN_DAMPING, ROT_DAMPING, STATIC_MOMENT,
+              KINEMATIC_VISCOSITY)
+
+
+def describe(d: Dimension) -> str:
+    """``a stiffness ([mass] / [time]^2)`` -- a name where one fits (angles aside)."""
+    names = [k.name for k in KNOWN_DIMS if dimension_of_dim(k).base == d.base]
+    if not d.base:
+        return str(d) + (" (an angle or a ratio)" if not d.pure else "")
+    return f"{' or '.join(dict.fromkeys(names))} ({d})" if names else str(d)
+
+
+def fits(d: Dimension | None, dim: Dim | None) -> bool:
+    """A value of dimension ``d`` may stand at a key expecting ``dim``: unknown (None)
+    and plain numbers fit anything; otherwise the base dimensions agree, angles aside."""
+    return d is None or dim is None or d.pure or d.base == dimension_of_dim(dim).base

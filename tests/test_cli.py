@@ -137,7 +137,9 @@ def test_missing_rig_points_at_the_rig_key(work):
     (work / "norig.yaml").write_text(OK.replace("rigs/isu-4axis.yaml", "rigs/none.yaml"))
     proc = cps("check", "norig.yaml", cwd=work)
     assert proc.returncode == 2
-    assert proc.stderr == "norig.yaml:2:1: rig: rig file not found: rigs/none.yaml\n"
+    # relative to the recipe's folder, and the path it resolved to (issue 14.7)
+    assert proc.stderr == ("norig.yaml:2:1: rig: rig file not found: rigs/none.yaml (relative "
+                           f"to the recipe's folder: looked for {work.resolve()}/rigs/none.yaml)\n")
 
 
 # --- compile -------------------------------------------------------------------------------

@@ -105,7 +105,9 @@ def errors_of(data: dict) -> list[tuple[str, str]]:
 
 # rule name -> (passing recipe, [(failing recipe, [(key, message), ...]), ...])
 T0 = "trial 0000: "
-STEP = "; start and end at rest: ramp_cycles, ramped_sine or a cosine phase"
+STEP = ("; a motion must start and end at rest: give the sine ramp_cycles (n cycles of "
+        "spin-up and spin-down, each 2n periods long), use ramped_sine, or start a cosine (or "
+        "a sine at phase 90 deg) and stop it after whole cycles")
 CASES = {
     "active_finite": (
         recipe({"theta": {"active": {"trajectory": "expression",
@@ -143,17 +145,15 @@ CASES = {
                       "switches": [{"to": "passive", "time": "3 s"}]}},
                trial={"duration": "4 s", "settle": {"before": "0.5 s", "after": "0.5 s"}}),
         [(recipe({"theta": sine("10 deg", "1 Hz")}), [
-            ("axes.theta.active", T0 + "theta starts with a velocity step of 62.83 deg/s "
+            ("axes.theta.active", T0 + "theta starts and stops with a velocity step: "
+                                  "62.83 deg/s at t=0.000 s and 62.83 deg/s at t=4.000 s "
                                   "(6.283e+04 deg/s^2 within one control step, limit "
-                                  "1e+04 deg/s^2)" + STEP + " at t=0.000 s"),
-            ("axes.theta.active", T0 + "theta stops with a velocity step of 62.83 deg/s "
-                                  "(6.283e+04 deg/s^2 within one control step, limit "
-                                  "1e+04 deg/s^2)" + STEP + " at t=4.000 s")]),
+                                  "1e+04 deg/s^2)" + STEP)]),
          (recipe({"X": cosine("0.1 m", "0.3 Hz")},
                  trial={"duration": "4 s", "settle": {"before": "1 s"}}), [
-             ("axes.X.active", T0 + "X stops with a velocity step of 0.1793 m/s (179.3 m/s^2 "
-                               "within one control step, limit 10 m/s^2)" + STEP
-                               + " at t=5.000 s")])]),
+             ("axes.X.active", T0 + "X stops with a velocity step: 0.1793 m/s at t=5.000 s "
+                               "(179.3 m/s^2 within one control step, limit 10 m/s^2)"
+                               + STEP)])]),
     # theta's continuous range, -16..16 rev over 1-6 kHz: f = 1 kHz + (x + 16 rev) 5 kHz / 32 rev
     # (-15 rev: 1.156 kHz; 17 rev: 6.156 kHz; -16.5 rev: 0.9219 kHz).  (Near its top, 15 rev,
     # the range's counter step 1.57 deg is above its 1 deg resolution limit.)
@@ -421,10 +421,7 @@ def test_envelope_samples_settles_and_the_whole_trial():
                   trial={"duration": "2 s", "settle": {"before": "1.5 s", "after": "1 s"}})
     assert errors_of(data) == [
         ("axes.theta.active", T0 + "theta rate 452.4 deg/s exceeds 360 deg/s at t=1.500 s"),
-        ("axes.theta.active", T0 + "theta starts with a velocity step of 452.4 deg/s "
-                              "(4.524e+05 deg/s^2 within one control step, limit 1e+04 deg/s^2)"
-                              + STEP + " at t=1.500 s"),
-        ("axes.theta.active", T0 + "theta stops with a velocity step of 366 deg/s "
-                              "(3.66e+05 deg/s^2 within one control step, limit 1e+04 deg/s^2)"
-                              + STEP + " at t=3.500 s"),
+        ("axes.theta.active", T0 + "theta starts and stops with a velocity step: 452.4 deg/s "
+                              "at t=1.500 s and 366 deg/s at t=3.500 s (4.524e+05 deg/s^2 "
+                              "within one control step, limit 1e+04 deg/s^2)" + STEP),
     ]

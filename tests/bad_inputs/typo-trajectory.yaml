@@ -1,0 +1,8 @@
+# a trajectory kind misspelt: 'sin' for 'sine' (a did-you-mean and the valid kinds)
+recipe: bad-input
+rig: ../../recipes/rigs/isu-4axis.yaml
+model: {profile: NACA0012, chord: 7.62 cm, span: 15.2 cm}
+flow: {U: 0.1 m/s}
+trial: {duration: 3 s}
+axes:
+  theta: {active: {trajectory: sin, amplitude: 5 deg, frequency: 1 Hz, ramp_cycles: 1}}
