@@ -211,6 +211,8 @@ def format_summary(t: dict, label: str = "") -> str:
              f"{int(t['missed_deadlines'])} missed deadlines, {int(t['late_steps'])} late steps "
              f"(max {int(t['max_consecutive_late'])} consecutive);"]
     eff = [str(t[k]) for k in ("sched", "affinity", "mlock", "gc") if k in t]
+    if "hardware_watchdog" in t:
+        eff.append(f"hardware watchdog: {t['hardware_watchdog']}")
     if eff:
         parts.append(", ".join(eff))
     return " ".join(parts)

@@ -28,7 +28,7 @@ from cpsrecipe.runtime import kernel as K  # noqa: E402
 from cpsrecipe.runtime.daq import status as S  # noqa: E402
 from cpsrecipe.runtime.daq.backend import DaqBackend  # noqa: E402
 from cpsrecipe.runtime.daq.hardware import coerce_counter_hz, frequency_of  # noqa: E402
-from cpsrecipe.runtime.daq.nidaq import NiEncoder, channel_list, load_nidaqmx  # noqa: E402
+from cpsrecipe.runtime.daq.nidaq import NiCommand, NiEncoder, channel_list, load_nidaqmx  # noqa: E402
 from cpsrecipe.runtime.daq.wiring import check_wiring  # noqa: E402
 from cpsrecipe.runtime.plan import hold_plan, move_plan  # noqa: E402
 
@@ -51,6 +51,10 @@ class FakeInterpreter:
         self.chans: dict[int, int] = {}
         self.counts = 0.0
         self._next = 100
+        self.running: set[str] = set()        # tasks started (DAQmx refuses a second start)
+        self.freq: dict[str, float] = {}      # CO.Pulse.Freq of each counter task
+        self.stale_writes = False             # a write the counter does not apply
+        self.refuse: set[str] = set()         # watchdog calls this device does not support
 
     # tasks
     def create_task(self, name):
@@ -60,6 +64,9 @@ class FakeInterpreter:
         return self._next, True
 
     def create_watchdog_timer_task_ex(self, device, name, timeout):
+        if "watchdog" in self.refuse:
+            raise nidaqmx.errors.DaqError("Specified operation is not supported by the device.",
+                                          -200452, task_name=name)
         self._next += 1
         self.names[self._next] = name
         self.calls.append(("create_watchdog_timer_task_ex", device, name, timeout))
@@ -93,6 +100,7 @@ class FakeInterpreter:
 
     def create_co_pulse_chan_freq(self, task, counter, *rest):
         self.calls.append(("create_co_pulse_chan_freq", self.names[task], counter, *rest))
+        self.freq[self.names[task]] = rest[4]
         self._last_chan = counter
 
     def create_ci_ang_encoder_chan(self, task, counter, *rest):
@@ -120,7 +128,40 @@ class FakeInterpreter:
         return 1
 
     def write_ctr_freq_scalar(self, task, auto_start, timeout, freq, duty):
-        self.calls.append(("write_ctr_freq_scalar", self.names[task], freq, duty))
+        name = self.names[task]
+        self.calls.append(("write_ctr_freq_scalar", name, freq, duty, auto_start))
+        if auto_start:
+            self.running.add(name)
+        if not self.stale_writes:
+            self.freq[name] = freq
+
+    def get_chan_attribute_double(self, task, chan, attr):
+        self.calls.append(("get_chan_attribute_double", self.names[task], chan, attr))
+        return self.freq[self.names[task]] if attr == 0x1178 else 0.0
+
+    def set_chan_attribute_double(self, task, chan, attr, value):
+        self.calls.append(("set_chan_attribute_double", self.names[task], chan, attr, value))
+        if attr == 0x1178:
+            self.freq[self.names[task]] = value
+
+    def start_task(self, task):
+        name = self.names[task]
+        self.calls.append(("start_task", name))
+        if name in self.running:
+            raise nidaqmx.errors.DaqError("The specified operation cannot be performed while the "
+                                          "task is running.", -200479, task_name=name)
+        self.running.add(name)
+
+    def stop_task(self, task):
+        self.calls.append(("stop_task", self.names[task]))
+        self.running.discard(self.names[task])
+
+    def cfg_watchdog_co_expir_states(self, task, channels, states):
+        self.calls.append(("cfg_watchdog_co_expir_states", self.names[task], channels, states))
+        if "co_expir" in self.refuse:
+            raise nidaqmx.errors.DaqError("Specified property is not supported by the device or "
+                                          "is not applicable to the task.", -200452,
+                                          task_name=self.names[task])
 
     def __getattr__(self, name):
         def record(*args):
@@ -306,3 +347,92 @@ def test_not_installed_is_one_clear_error():
     text = str(err.value)
     assert "NI-DAQmx is not installed" in text and "--device emulated" in text
     assert "\n" not in text
+
+
+def counter_calls(fake, task):
+    """The driver calls on one counter task, in order, without the attribute read-backs."""
+    return [c[0] if c[0] != "set_chan_attribute_double" else (c[0], c[3], c[4])
+            for c in fake.calls if len(c) > 1 and c[1] == task
+            and c[0] not in ("get_task_attribute_string", "get_chan_attribute_double")]
+
+
+def test_start_stop_restart_and_retune_of_a_pulse_train(fake):
+    cmd = NiCommand(nidaqmx, "Dev1", "ctr0", "X")
+    f1, f2, f3 = (coerce_counter_hz(h) for h in (3500.0, 3700.0, 3600.0))
+    assert cmd.start(3500.0) == f1
+    assert cmd.write(3700.0) == f2
+    assert cmd.write(3700.0) == f2                       # unchanged: no driver call
+    cmd.stop()
+    assert "cps-cmd-X" not in fake.running
+    # a straggling retune after stop_outputs must not start the pulse train again
+    cmd.write(3650.0)
+    assert "cps-cmd-X" not in fake.running
+    # restart: the frequency set while stopped, then one start (a write that auto-started
+    # the task would make this start DAQmx -200479, which the fake raises as the driver does)
+    assert cmd.start(3600.0) == f3
+    assert "cps-cmd-X" in fake.running
+    cmd.close()
+    assert counter_calls(fake, "cps-cmd-X") == [
+        "create_task", "create_co_pulse_chan_freq", "cfg_implicit_timing", "start_task",
+        "write_ctr_freq_scalar", "stop_task", "write_ctr_freq_scalar",
+        ("set_chan_attribute_double", 0x1178, f3), "start_task", "clear_task"]
+    assert [w[4] for w in fake.named("write_ctr_freq_scalar")] == [False, False]  # no auto-start
+    # every start and retune reads CO.Pulse.Freq back from the driver
+    reads = [c for c in fake.named("get_chan_attribute_double") if c[1] == "cps-cmd-X"]
+    assert len(reads) == 4 and all(c[2:] == ("Dev1/ctr0", 0x1178) for c in reads)
+
+
+def test_restart_after_stop_outputs_on_the_backend(fake, tmp_path):
+    rig = four_counter_rig(tmp_path)
+    be = DaqBackend(rig, RIG_FILE.parent, device="Dev1", realtime=False)
+    try:
+        be.home()
+        be.io.stop_outputs()
+        assert not {f"cps-cmd-{a}" for a in ("X", "Y", "Z", "theta")} & fake.running
+        be.home()                                        # no -200479
+        assert {f"cps-cmd-{a}" for a in ("X", "Y", "Z", "theta")} <= fake.running
+        restarts = [c for c in fake.named("set_chan_attribute_double") if c[3] == 0x1178]
+        assert len(restarts) == 4
+    finally:
+        be.close()
+
+
+def test_a_retune_the_counter_does_not_apply_is_a_counter_fault(fake, tmp_path):
+    rig = four_counter_rig(tmp_path)
+    be = DaqBackend(rig, RIG_FILE.parent, device="Dev1", realtime=False)
+    try:
+        be.home()
+        start = be.positions()
+        target = start.copy()
+        target[0] += 0.02
+        fake.stale_writes = True                         # CO.Pulse.Freq keeps the old value
+        seg = be.run(move_plan(rig, start, target), record=True)
+        assert seg.status == S.COUNTER_FAULT
+        assert "X pulse-frequency write on ctr0 not applied" in seg.timing["exit_detail"]
+    finally:
+        be.close()
+
+
+@pytest.mark.parametrize("refuse,mode,co_calls", [
+    (set(), "counters low and brake line engaged after 100 ms", 1),
+    ({"co_expir"}, "brake line engaged after 100 ms", 1),
+    ({"watchdog"}, "none", 0)])
+def test_watchdog_falls_back_to_what_the_device_supports(fake, tmp_path, refuse, mode, co_calls):
+    fake.refuse = refuse
+    rig = four_counter_rig(tmp_path)
+    be = DaqBackend(rig, RIG_FILE.parent, device="Dev1", realtime=False)
+    try:
+        assert be.io.extra["watchdog_mode"].startswith(mode)
+        assert f"hardware watchdog: {mode}" in be.io.describe
+        assert len(fake.named("cfg_watchdog_co_expir_states")) == co_calls
+        if refuse == {"co_expir"}:
+            # the refused task is cleared, a second one expires the brake line only
+            assert len(fake.named("create_watchdog_timer_task_ex")) == 2
+            assert [c[1] for c in fake.named("clear_task")] == ["cps-watchdog"]
+            do = fake.named("cfg_watchdog_do_expir_states")
+            assert len(do) == 1 and do[0][2] == "Dev1/port0/line0"
+        be.home()
+        seg = be.run(hold_plan(rig, be.positions(), 0.02), record=True)
+        assert seg.timing["hardware_watchdog"].startswith(mode)   # recorded with the trial
+    finally:
+        be.close()

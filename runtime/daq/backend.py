@@ -57,7 +57,7 @@ from ..realtime import (RealtimeContext, StepTiming, Watchdog, format_summary, l
 from ..segment import Segment, SegmentKind
 from . import status as S
 from .hardware import (BrakeLogic, EncoderScale, HardwareError, RigFault, TriggerError,
-                       coerce_counter_hz, frequency_of)
+                       coerce_counter_hz, counter_applied, frequency_of)
 from .steps import PivPulses, Recording, SegmentEnd, kernel_detail
 from .wiring import require_wiring
 
@@ -378,7 +378,7 @@ class DaqBackend:
                 return self._counter_fault(i, k, f"failed: {exc}")
             hz_row[i] = f
             want = coerce_counter_hz(hz_req[i])
-            if abs(f - want) > 1e-9 * want:
+            if not counter_applied(f, want):
                 hz_row[i + 1:] = self.hz[i + 1:]
                 return self._counter_fault(i, k, f"not applied: asked {want:.6f} Hz, the "
                                                  f"counter makes {f:.6f} Hz")
@@ -633,6 +633,7 @@ class DaqBackend:
             info.update(rt.in_effect if rt is not None else {})
             info["device"] = self.io.describe
             info["watchdog_timeout_s"] = self.watchdog.timeout
+            info["hardware_watchdog"] = str(self.io.extra.get("watchdog_mode", "none"))
             info["max_late_steps"] = float(self.max_late_steps)
         if code not in (K.OK, K.INTERRUPTED):
             text = S.describe(code, detail) or detail

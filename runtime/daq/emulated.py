@@ -496,4 +496,5 @@ def open_emulated(rig: Rig, calib: np.ndarray, *, seed: int = 0,
                  errors=(HardwareError, TriggerError), timeouts=(HardwareTimeout,),
                  stop_outputs=emu.stop_outputs, begin=emu.begin,
                  describe="emulated rig (simulator plant in real time)",
-                 extra={"emulator": emu})
+                 extra={"emulator": emu, "watchdog_mode": "none (emulated rig: the drives hold "
+                                                           "when their pulse trains stop)"})

@@ -65,7 +65,8 @@ class AxisCommandOutput(Protocol):
     def start(self, hz: float) -> float: ...
 
     def write(self, hz: float) -> float:
-        """Retune the pulse frequency; returns the frequency the hardware coerced it to."""
+        """Retune the pulse frequency; returns the frequency the output reports it makes
+        (NI: the channel's ``co_pulse_freq`` read back from the driver after the write)."""
         ...
 
     def stop(self) -> None: ...
@@ -142,6 +143,14 @@ def coerce_counter_hz(hz: float, timebase: float = COUNTER_TIMEBASE, duty: float
     if not hz > 0:
         raise ValueError(f"pulse frequency must be > 0, got {hz!r}")
     return resolution.counter_hz(hz, timebase, duty)
+
+
+def counter_applied(reported: float, asked: float, timebase: float = COUNTER_TIMEBASE) -> bool:
+    """Does the frequency the output reports back make the level asked for?  Within half a
+    counter level (:func:`cpsrecipe.resolution.frequency_step`) of the coerced ``asked``: a
+    driver that reports the coerced value or the value as written both pass, a counter
+    still making its previous level (a write changes the level by one or more) fails."""
+    return abs(reported - asked) <= 0.5 * resolution.frequency_step(asked, timebase)
 
 
 def freqout_frequencies() -> list[float]:

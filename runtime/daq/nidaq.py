@@ -23,7 +23,6 @@ into a safe stop.
 from __future__ import annotations
 
 import re
-from typing import Optional
 
 import numpy as np
 
@@ -125,7 +124,14 @@ class NiFT:
 
 
 class NiCommand:
-    """One axis: a continuous pulse train on a counter (or the frequency generator)."""
+    """One axis: a continuous pulse train on a counter.
+
+    The writer never auto-starts: a retune of a stopped task (after
+    ``stop_outputs``) must not restart the pulse train.  A restart sets the
+    channel's frequency while the task is stopped and then starts it once (a
+    write that auto-started it would make ``task.start()`` DAQmx -200479, the
+    task is running).  Each retune reads ``co_pulse_freq`` back from the
+    driver, which DAQmx coerces to what the counter's timebase can make."""
 
     def __init__(self, nidaqmx, device: str, resource: str, axis: str):
         self._daq = nidaqmx
@@ -133,7 +139,8 @@ class NiCommand:
         self.axis = axis
         self.task = None
         self.writer = None
-        self.last = None
+        self.chan = None
+        self.last = self.reported = None
 
     def start(self, hz: float) -> float:
         from nidaqmx.constants import AcquisitionType, FrequencyUnits, Level
@@ -143,29 +150,31 @@ class NiCommand:
         try:
             if self.task is None:
                 self.task = self._daq.Task(f"cps-cmd-{self.axis}")
-                self.task.co_channels.add_co_pulse_chan_freq(
+                self.chan = self.task.co_channels.add_co_pulse_chan_freq(
                     self.channel, units=FrequencyUnits.HZ, idle_state=Level.LOW,
                     initial_delay=0.0, freq=f, duty_cycle=DUTY_CYCLE)
                 self.task.timing.cfg_implicit_timing(sample_mode=AcquisitionType.CONTINUOUS)
-                self.writer = CounterWriter(self.task.out_stream)
+                self.writer = CounterWriter(self.task.out_stream, auto_start=False)
             else:
-                self.writer.write_one_sample_pulse_frequency(f, DUTY_CYCLE, timeout=WRITE_TIMEOUT)
+                self.chan.co_pulse_freq = f           # stopped: the next start makes it
             self.task.start()
+            got = float(self.chan.co_pulse_freq)
         except self._daq.errors.DaqError as exc:
             raise _wrap(exc, f"starting the {self.axis} pulse train on {self.channel}") from None
-        self.last = f
-        return f
+        self.last, self.reported = f, got
+        return got
 
     def write(self, hz: float) -> float:
         f = coerce_counter_hz(hz)
         if f == self.last:
-            return f                                  # unchanged: no driver call
+            return self.reported                      # unchanged: no driver call
         try:
             self.writer.write_one_sample_pulse_frequency(f, DUTY_CYCLE, timeout=WRITE_TIMEOUT)
+            got = float(self.chan.co_pulse_freq)
         except self._daq.errors.DaqError as exc:
             raise _wrap(exc, f"retuning the {self.axis} pulse train on {self.channel}") from None
-        self.last = f
-        return f
+        self.last, self.reported = f, got
+        return got
 
     def stop(self) -> None:
         if self.task is not None:
@@ -227,12 +236,48 @@ class NiLine:
         self.task.close()
 
 
+WATCHDOG_FULL = "counters low and brake line engaged after {ms:.0f} ms"
+WATCHDOG_BRAKE = "brake line engaged after {ms:.0f} ms (this device has no counter expiration states)"
+WATCHDOG_NONE = "none (the host's 50 ms loop watchdog only)"
+
+
+def open_watchdog(nidaqmx, device: str, rig: Rig, brake_engaged: bool):
+    """The DAQmx hardware watchdog the device supports, and which one it is: counter
+    expiration states (pulse trains low) and the brake line; else the brake line only; else
+    none.  Each attempt that the driver refuses is closed before the next."""
+    from nidaqmx.constants import Level, WatchdogCOExpirState
+    from nidaqmx.system import WatchdogTask
+    from nidaqmx.types import COExpirationState, DOExpirationState
+
+    w = rig.wiring
+    counters = [f"{device}/{w.commands[a]}" for a in AXES if w.commands[a].startswith("ctr")]
+    brake = DOExpirationState(f"{device}/{w.brake}", Level.HIGH if brake_engaged else Level.LOW)
+    ms = WATCHDOG_TIMEOUT * 1e3
+    for mode, with_counters in ((WATCHDOG_FULL, bool(counters)), (WATCHDOG_BRAKE, False)):
+        wd = None
+        try:
+            wd = WatchdogTask(device, "cps-watchdog", timeout=WATCHDOG_TIMEOUT)
+            if with_counters:
+                wd.cfg_watchdog_co_expir_states([COExpirationState(c, WatchdogCOExpirState.LOW)
+                                                 for c in counters])
+            wd.cfg_watchdog_do_expir_states([brake])
+            wd.start()
+            return wd, mode.format(ms=ms)
+        except nidaqmx.errors.DaqError:
+            if wd is not None:
+                try:
+                    wd.close()
+                except nidaqmx.errors.DaqError:
+                    pass
+        if not with_counters and mode == WATCHDOG_FULL:
+            break
+    return None, WATCHDOG_NONE
+
+
 def open_ni(rig: Rig, device: str, *, watchdog: bool = True) -> RigIO:
     """Every task of the rig on ``device`` (the wiring was checked before)."""
     nidaqmx = load_nidaqmx()
-    from nidaqmx.constants import Level, WatchdogCOExpirState
-    from nidaqmx.system import Device, WatchdogTask
-    from nidaqmx.types import COExpirationState, DOExpirationState
+    from nidaqmx.system import Device
 
     w = rig.wiring
     try:
@@ -259,16 +304,8 @@ def open_ni(rig: Rig, device: str, *, watchdog: bool = True) -> RigIO:
                 encoders[i] = NiEncoder(nidaqmx, device, w.encoders[a],
                                         rig.axes[a].encoder.counts_per_rev, a)
                 opened.append(encoders[i])
-        wd: Optional[object] = None
-        if watchdog:
-            wd = WatchdogTask(device, "cps-watchdog", timeout=WATCHDOG_TIMEOUT)
-            counters = [f"{device}/{w.commands[a]}" for a in AXES if w.commands[a].startswith("ctr")]
-            if counters:
-                wd.cfg_watchdog_co_expir_states([COExpirationState(c, WatchdogCOExpirState.LOW)
-                                                 for c in counters])
-            wd.cfg_watchdog_do_expir_states([DOExpirationState(
-                f"{device}/{w.brake}", Level.HIGH if brake_engaged else Level.LOW)])
-            wd.start()
+        wd, watchdog_mode = (open_watchdog(nidaqmx, device, rig, brake_engaged) if watchdog
+                             else (None, WATCHDOG_NONE))
     except nidaqmx.errors.DaqError as exc:
         for obj in reversed(opened):
             try:
@@ -312,7 +349,8 @@ def open_ni(rig: Rig, device: str, *, watchdog: bool = True) -> RigIO:
     return RigIO(ft=ft, commands=commands, encoders=encoders, brake=brake,
                  make_trigger=make_trigger, errors=(HardwareError, TriggerError),
                  timeouts=(HardwareTimeout,), kick=kick, stop_outputs=stop_outputs, close=close,
-                 describe=f"NI {product} {device}", extra={"nidaqmx": nidaqmx, "watchdog": wd})
+                 describe=f"NI {product} {device}; hardware watchdog: {watchdog_mode}",
+                 extra={"nidaqmx": nidaqmx, "watchdog": wd, "watchdog_mode": watchdog_mode})
 
 
 __all__ = ["open_ni", "load_nidaqmx", "channel_list", "COUNTER_TIMEBASE"]
