@@ -51,21 +51,46 @@ MAX_ATTACHED = math.pi / 3   # the attached-flow upwash u_t tan(alpha_E) is capp
 
 @njit(cache=True, inline="always")
 def wrap(a):
-    """An angle in [-pi, pi)."""
-    return (a + math.pi) % TWO_PI - math.pi
+    """An angle in [-pi, pi) (no division for one already there, the usual case)."""
+    if -math.pi <= a < math.pi:
+        return a
+    return a - TWO_PI * math.floor((a + math.pi) / TWO_PI)
 
 
 @njit(cache=True, inline="always")
-def lookup(params, alpha, col):
-    """Column ``col`` (0 C_l, 1 C_d, 2 f_st, 3 C_l,fs) of the 1-degree table at ``alpha``."""
+def table_row(params, alpha):
+    """``(row offset, weight)`` of ``alpha`` in the 1-degree table (linear interpolation)."""
     n = int(params[DS_NROW])
     x = (wrap(alpha) + math.pi) * (180.0 / math.pi)
     i = int(x)
     if i >= n - 1:
         i = n - 2
-    w = x - i
-    base = DS_TABLE + col
-    return (1.0 - w) * params[base + DS_STRIDE * i] + w * params[base + DS_STRIDE * (i + 1)]
+    return DS_TABLE + DS_STRIDE * i, x - i
+
+
+@njit(cache=True, inline="always")
+def column(params, row, w, col):
+    """Column ``col`` (0 C_l, 1 C_d, 2 f_st, 3 C_l,fs) at a :func:`table_row`."""
+    return (1.0 - w) * params[row + col] + w * params[row + col + DS_STRIDE]
+
+
+@njit(cache=True, inline="always")
+def lookup(params, alpha, col):
+    """Column ``col`` (0 C_l, 1 C_d, 2 f_st, 3 C_l,fs) of the 1-degree table at ``alpha``."""
+    row, w = table_row(params, alpha)
+    return column(params, row, w, col)
+
+
+@njit(cache=True, inline="always")
+def lag(x, u_old, u_new, r):
+    """``x`` after a step of ``dx/dt = lam (u - x)`` with ``u`` linear over it, ``r = lam dt``:
+    hydro.lag_first_order_hold's exact update, its exponentials by their Taylor series below
+    ``r = 0.02`` (relative error < 1e-10; at 1 kHz ``r`` is ~1e-3), where most steps are."""
+    if r < 0.02:
+        e = 1.0 - r * (1.0 - r * (0.5 - r * (1.0 / 6.0 - r * (1.0 / 24.0 - r / 120.0))))
+        phi = 1.0 - r * (0.5 - r * (1.0 / 6.0 - r * (1.0 / 24.0 - r * (1.0 / 120.0 - r / 720.0))))
+        return u_new + (x - u_old) * e - (u_new - u_old) * phi
+    return H.lag_first_order_hold(x, u_old, u_new, r)
 
 
 @njit(cache=True, inline="always")
@@ -134,16 +159,16 @@ def advance(state, params, a34, v, tu_rate, dt):
     a34 = near(a34, a_old)                       # continuous through +-180 deg
     y1 = near(state[DS_Y1], a_old)
     y2 = near(state[DS_Y2], a_old)
-    state[DS_Y1] = H.lag_first_order_hold(y1, a_old, a34, H.JONES_B1 * lam)
-    state[DS_Y2] = H.lag_first_order_hold(y2, a_old, a34, H.JONES_B2 * lam)
+    state[DS_Y1] = lag(y1, a_old, a34, H.JONES_B1 * lam)
+    state[DS_Y2] = lag(y2, a_old, a34, H.JONES_B2 * lam)
     state[DS_A34] = wrap(a34)
     alpha_e = ((1.0 - H.JONES_A1 - H.JONES_A2) * a34 + H.JONES_A1 * state[DS_Y1]
                + H.JONES_A2 * state[DS_Y2])
     clp = attached_lift(params, alpha_e, tu_rate)
-    state[DS_X3] = H.lag_first_order_hold(state[DS_X3], state[DS_CLP], clp, lam / params[DS_TAUP])
+    state[DS_X3] = lag(state[DS_X3], state[DS_CLP], clp, lam / params[DS_TAUP])
     state[DS_CLP] = clp
     f_target = separation_target(params, state[DS_X3], alpha_e)
-    x4 = H.lag_first_order_hold(state[DS_X4], state[DS_FF], f_target, lam / params[DS_TAUF])
+    x4 = lag(state[DS_X4], state[DS_FF], f_target, lam / params[DS_TAUF])
     state[DS_X4] = min(max(x4, 0.0), 1.0)
     state[DS_FF] = f_target
     state[DS_AE] = wrap(alpha_e)
@@ -171,9 +196,10 @@ def circulatory_loads(params, u_t, v, a34, alpha_e, x4, thetad):
     sig = w_e - 0.25 * c * thetad
     n_a = k * u_a * w_e
     s_a = k * sig * sig
-    cl_fs = lookup(params, alpha_e, 3)
-    cd_e = lookup(params, alpha_e, 1)
-    f_e = lookup(params, alpha_e, 2)
+    row, w = table_row(params, alpha_e)
+    cl_fs = column(params, row, w, 3)
+    cd_e = column(params, row, w, 1)
+    f_e = column(params, row, w, 2)
     ddf = 0.5 * (math.sqrt(f_e) - math.sqrt(x4)) - 0.25 * (f_e - x4)
     cd = cd_e + (cd_e - params[DS_CD0]) * ddf
     ce, se = math.cos(alpha_e), math.sin(alpha_e)
@@ -182,12 +208,16 @@ def circulatory_loads(params, u_t, v, a34, alpha_e, x4, thetad):
     n_c = x4 * n_a + n_s
     t_c = x4 * s_a + t_s
     if params[DS_AR] > 0.0 and q_c > 0.0:
-        ca, sa = math.cos(a34), math.sin(a34)
+        ca, sa = math.cos(a34), math.sin(a34)                 # (u_t, u_n34) / V
         cl = (n_c * ca + t_c * sa) / q_c                      # lift coefficient so far
         d_i = q_c * cl * cl / (math.pi * params[DS_AR])
         n_c += d_i * sa
         t_c -= d_i * ca
-    xcp = 0.25 + (1.0 - x4) * (H.flat_plate_xcp(alpha_e) - 0.25)
+    # hydro.flat_plate_xcp(alpha_e) from the cosine and sine already at hand
+    xcp_plate = H.XCP_0 + H.XCP_RISE * abs(se)
+    if ce < 0.0:
+        xcp_plate = 1.0 - xcp_plate
+    xcp = 0.25 + (1.0 - x4) * (xcp_plate - 0.25)
     return n_c, t_c, xcp
 
 
