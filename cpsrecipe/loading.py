@@ -237,9 +237,14 @@ def _did_you_mean(kind: str, err: dict, path: list) -> tuple[list, str]:
         given, valid = ctx.get("tag"), re.findall(r"'([^']*)'", str(ctx.get("expected_tags", "")))
         path = path + [key] if key else path
     else:
-        key = "key" if err["loc"][-1:] == ("[key]",) else str(path[-1]) if path else "value"
-        key = {"to": "mode", "start": "mode"}.get(key, key)
         given, valid = err.get("input"), re.findall(r"'([^']*)'", str(ctx.get("expected", "")))
+        if err["loc"][-1:] == ("[key]",):  # a key of a mapping: axes.W
+            key = "axis" if path[:1] == ["axes"] else "key"
+        elif len(path) == 2 and path[0] == "axes":  # axes.X: lockd
+            key, valid = "axis setting", valid + ["{active: ..., passive: ..., locked: ...}"]
+        else:
+            key = str(path[-1]) if path else "value"
+            key = {"to": "mode", "start": "mode"}.get(key, key)
     text = repr(given) if isinstance(given, (str, int, float)) else type(given).__name__
     lower = {v.lower(): v for v in valid}  # 'fy' is 'Fy' before it is 'My'
     near = [lower[m] for m in difflib.get_close_matches(str(given).lower(), lower, n=1,
