@@ -25,6 +25,8 @@ from ..errors import InputError, InputErrors, Location
 from .store import ResultsError, open_results, unlinked_parts
 from .store.format import REQUIRED_DATASETS, STATUSES, expected_shape
 from .store.h5io import decode as _decode, decode_attrs as _decode_attrs
+from .store.listing import read_table
+from .store.reader import summary_of
 
 #: datasets every trial written by ``cps run`` has (raw/volts may be empty: --log control)
 REQUIRED = REQUIRED_DATASETS
@@ -217,6 +219,36 @@ def _check_trial(f: h5py.File, tid: str, listed: dict[str, dict] | None, rep: Re
                                   + (f"({n},) like time" if len(shape) == 1 else str(shape)))
 
 
+def _check_summary(f: h5py.File, ids: list[str], rep: Report) -> None:
+    """``/summary`` (what ``cps show`` and the analysis list) says what the trials say."""
+    try:
+        rows = read_table(f)
+    except ValueError as exc:
+        rep.problem("/summary", f"cannot be read ({exc}); cps show lists the trials from their "
+                                "groups")
+        return
+    if rows is None:
+        return  # none (older files), or a newer version
+    listed = {r.id: r for r in rows}
+    extra, missing = sorted(set(listed) - set(ids)), [t for t in ids if t not in listed]
+    for what, which in (("lists trials that /trials does not hold", extra),
+                        ("does not list trials of /trials", missing)):
+        if which:
+            rep.problem("/summary", f"{what}: {', '.join(which[:5])}"
+                                    + (f" (and {len(which) - 5} more)" if len(which) > 5 else ""))
+    for tid in ids:
+        if tid not in listed:
+            continue
+        try:
+            actual = summary_of(f["trials"][tid], tid)
+        except (OSError, KeyError, ValueError, TypeError, RuntimeError):
+            continue  # the trial's own check names it
+        if actual != listed[tid]:
+            diffs = [f"{k} {a!r} (the trial: {b!r})" for k, a, b in
+                     zip(actual._fields, listed[tid], actual) if a != b]
+            rep.problem("/summary", f"its row of trial {tid} says " + "; ".join(diffs))
+
+
 def verify_results(path: str | Path, *, read: bool = True) -> Report:
     """Check ``path``; returns the report (``report.problems`` empty when clean).
 
@@ -243,6 +275,7 @@ def verify_results(path: str | Path, *, read: bool = True) -> Report:
                 _check_trial(f, tid, listed, rep, read)
             except (OSError, KeyError, ValueError, TypeError, RuntimeError, RecursionError) as exc:
                 rep.problem(f"/trials/{tid}", f"cannot be read: {' '.join(str(exc).split())[:200]}")
+        _check_summary(f, ids, rep)
     if read:
         rep.unlinked = len(unlinked_parts(path, set(ids)))
     return rep

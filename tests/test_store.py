@@ -903,7 +903,7 @@ def test_a_part_placed_by_a_worker_is_linked_not_rewritten(tmp_path):
     rec = sw.make_record("0002", N_SAMPLES)
     w = merging_run(path, compression="blosc-lz4", compression_opts=5)
     placed = place_part(build_part(rec, path.name, w.compression), w.parts)
-    assert placed == PlacedPart("0002", "complete")
+    assert placed[:2] == ("0002", "complete") and placed.row.n_samples == N_SAMPLES
     stamp = (w.parts / "0002.h5").stat().st_mtime_ns
     w.write_part(placed)
     assert (w.parts / "0002.h5").stat().st_mtime_ns == stamp

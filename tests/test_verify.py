@@ -63,6 +63,7 @@ def work(tmp_path_factory) -> Path:
     shutil.copy(root / "good.h5", root / "half.h5")  # as if only trial 0000 had run
     with h5py.File(root / "half.h5", "r+") as f:
         del f["trials/0001"]
+        del f["summary"]  # the writer's listing of both trials (an older file has none)
     return root
 
 
@@ -120,7 +121,20 @@ def build(work: Path, name: str) -> Path:  # noqa: C901 - one small branch per c
     else:
         with h5py.File(p, "r+") as f:
             t = f["trials"]
-            if name == "missing-datasets":
+            if not name.startswith("summary-"):
+                # edited by hand after the run: the writer's /summary (what cps show lists)
+                # no longer says what the trials say; as in a file written before it
+                del f["summary"]
+            if name == "summary-stale":
+                t["0001"].attrs["status"] = "aborted"
+            elif name == "summary-bad-codes":
+                del f["summary/status"]
+                f["summary"].create_dataset("status", data=np.array([99, 99], dtype=np.int8))
+            elif name == "summary-hostile-text":
+                del f["summary/exit_reasons"]
+                f["summary"].create_dataset("exit_reasons", data=np.array(
+                    ["[bold red]exploded[/] \x1b[31m".encode()], dtype=h5py.string_dtype("utf-8", 30)))
+            elif name == "missing-datasets":
                 del t["0001/load"]
                 del t["0001/axes/theta"]
             elif name == "huge-declared":
@@ -206,6 +220,9 @@ HOSTILE = {
     "stray-trial": "/trials/0077: is not in the stored trial list",
     "wrong-shape": "/trials/0000/axes/Y/measured: has shape (5,)",
     "no-checksum": "/trials/0000/load: has no fletcher32 checksum",
+    "summary-stale": "/summary: its row of trial 0001 says status 'complete' (the trial: 'aborted')",
+    "summary-bad-codes": "/summary: cannot be read",
+    "summary-hostile-text": "/summary: its row of trial 0000 says exit_reason '[bold red]exploded[/]",
 }
 RANDOM_FLIPS = 6   # seeded random byte flips: never a crash (they may hit unused bytes)
 
@@ -323,6 +340,17 @@ def test_show_prints_hostile_text_as_text(matrix):
     """Attribute text from the file is never rich markup."""
     r = matrix["show bad-status"]
     assert r["code"] == 0 and "[bold red]exploded[/]" in r["stdout"], r
+
+
+def test_show_lists_the_summary_and_prints_its_text_as_text(matrix):
+    """``cps show`` lists a file's /summary (files since summary_version 1) as written, its
+    text never markup nor escape sequences; a /summary it cannot read is passed over."""
+    r = matrix["show summary-hostile-text"]
+    assert r["code"] == 0 and "[bold red]exploded[/] \\x1b[31m" in r["stdout"], r
+    r = matrix["show summary-stale"]
+    assert r["code"] == 0 and "aborted" not in r["stdout"] and "2 complete" in r["stdout"], r
+    r = matrix["show summary-bad-codes"]
+    assert r["code"] == 0 and "2 complete" in r["stdout"], r
 
 
 def test_real_processes(work: Path, hostile: dict[str, Path]):

@@ -14,9 +14,9 @@ import numpy as np
 from h5py import h5g
 
 from . import atomic
-from .format import EVENT_FIELDS, FORMAT_VERSION, LIBVER, PART_FORMAT, norm_id
+from .format import EVENT_FIELDS, FORMAT_VERSION, LIBVER, PART_FORMAT, TrialSummary, norm_id
 from .h5io import create_dataset, put_attrs
-from .record import TrialRecord, prepare, trial_attrs
+from .record import TrialRecord, listing_row, prepare, trial_attrs
 
 #: files up to this size are built in memory and then written with plain writes: HDF5
 #: does not survive a failed write (a full disk, RLIMIT_FSIZE): its close() then crashes
@@ -30,6 +30,7 @@ class TrialPart(NamedTuple):
     trial_id: str
     status: str
     image: bytes
+    row: TrialSummary | None = None   # its listing row (the run's /summary)
 
 
 class PlacedPart(NamedTuple):
@@ -38,6 +39,7 @@ class PlacedPart(NamedTuple):
 
     trial_id: str
     status: str
+    row: TrialSummary | None = None   # its listing row (the run's /summary)
 
 
 def now() -> str:
@@ -49,7 +51,7 @@ def place_part(part: TrialPart, parts: str | os.PathLike, durable: bool = False)
     the writer then only links it (:meth:`RunWriter.write_part`)."""
     tid = norm_id(part.trial_id)
     atomic.atomic_bytes(Path(parts) / f"{tid}.h5", part.image, durable=durable)
-    return PlacedPart(tid, part.status)
+    return PlacedPart(tid, part.status, part.row)
 
 
 def raw_bytes(flat: dict, events: np.ndarray) -> int:
@@ -105,4 +107,4 @@ def build_part(rec: TrialRecord, run_name: str, comp: dict) -> TrialPart | None:
     buf = io.BytesIO()
     with h5py.File(buf, "w", libver=LIBVER) as f:
         fill_part(f, rec, tid, flat, events, run_name, comp)
-    return TrialPart(tid, rec.status, buf.getvalue())
+    return TrialPart(tid, rec.status, buf.getvalue(), listing_row(tid, rec, flat))

@@ -283,13 +283,23 @@ def summarize(path: str | os.PathLike) -> dict[str, Any]:
     "trials": [TrialSummary(id, status, exit_reason, repeat, n_samples)],
     "counts": {status: n}, "unlinked": {id: status}, "writing": bool}``
     """
+    from .listing import read_listing
     from .runstate import unlinked_parts
 
     path = Path(path)
-    f, form = open_validated(path)
-    with f:
-        trials = _listing_by_groups(f, path)
-        attrs = decode_attrs(f.attrs)
+    with checked_root(path) as f:
+        listed = read_listing(f, path)  # /summary, in one go (files since summary_version 1)
+        if listed is not None:
+            trials, form = listed
+            attrs = decode_attrs(f.attrs)
+    if listed is None:  # older files, or a /summary that does not match: every group
+        f, form = open_validated(path)
+        with f:
+            trials = _listing_by_groups(f, path)
+            try:
+                attrs = decode_attrs(f.attrs)
+            except (OSError, RuntimeError, KeyError, ValueError, TypeError) as e:
+                raise _damaged(path, e) from None
     unlinked = unlinked_parts(path, {t.id for t in trials}, read_data=False) \
         if form == "linked" or not trials else {}
     return {

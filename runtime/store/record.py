@@ -233,6 +233,20 @@ def prepare(rec: TrialRecord) -> tuple[str, dict[str, tuple[np.ndarray, dict]], 
     return tid, flat, events
 
 
+def listing_row(tid: str, rec: TrialRecord, flat: dict[str, tuple[np.ndarray, dict]]) -> "fmt.TrialSummary | None":
+    """The trial's row as a reader lists it from the group written of ``rec`` (None if a
+    reader might read its exit reason otherwise: HDF5 strings end at a NUL)."""
+    reason = rec.exit_reason
+    if "\x00" in reason:
+        return None
+    try:
+        reason.encode("utf-8")
+    except UnicodeEncodeError:
+        return None
+    n = int(flat["time"][0].shape[0]) if "time" in flat else 0
+    return fmt.TrialSummary(tid, rec.status, reason, int(rec.repeat), n)
+
+
 def trial_attrs(rec: TrialRecord) -> dict[str, Any]:
     """The trial group's attributes (:data:`format.TRIAL_ATTRS`)."""
     attrs: dict[str, Any] = {"status": rec.status, "exit_reason": rec.exit_reason,

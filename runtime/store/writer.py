@@ -27,7 +27,8 @@ from .h5io import (atomic_h5, attr_for_group, compression_spec, json_list, put_a
 from .runstate import RunState, inspect_run, part_row
 from .part import PlacedPart, TrialPart, build_part, fill_part, now, part_attrs, raw_bytes
 from .reader import open_h5, read_error
-from .record import TrialRecord, prepare
+from .listing import write_listing
+from .record import TrialRecord, listing_row, prepare
 
 Strategy = Durable | Fast
 
@@ -64,6 +65,7 @@ class RunWriter:
         self._index_time = time.monotonic()
         self.strategy: Strategy = strategy or Durable()
         self._root_changed = False  # root attrs to write with the next index (or at close)
+        self._listing_changed = False  # a replaced trial's row, likewise
 
     @property
     def compression(self) -> dict:
@@ -234,7 +236,7 @@ class RunWriter:
             raise
         if part is not None:
             self._yielding_space(lambda first: self._bytes(path, part.image, tmp if first else None))
-            self._placed(part.trial_id, part.status, path)
+            self._placed(part.trial_id, part.status, path, part.row)
             return
         os.unlink(tmp)
         tid, flat, events = prepare(rec)  # too large to build in memory: HDF5 writes the file
@@ -246,7 +248,7 @@ class RunWriter:
                 fill_part(f, rec, tid, flat, events, self.path.name, self._comp)
 
         self._yielding_space(write_h5)
-        self._placed(tid, rec.status, path)
+        self._placed(tid, rec.status, path, listing_row(tid, rec, flat))
 
     def write_part(self, part: TrialPart | PlacedPart) -> None:
         """Store a trial built by :func:`build_part` (e.g. in a worker process), or link
@@ -261,20 +263,20 @@ class RunWriter:
                 raise ResultsNotFoundError(f"{path}: part file of trial {tid} was not placed")
         else:
             self._yielding_space(lambda first: self._bytes(path, part.image))
-        self._placed(tid, part.status, path)
+        row = part.row if part.row is not None and part.row.id == tid else None
+        self._placed(tid, part.status, path, row)
 
-    def _placed(self, tid: str, status: str, path: Path) -> None:
-        self._rows[tid] = self._row_of(path, tid)
+    def _placed(self, tid: str, status: str, path: Path, row: TrialSummary | None) -> None:
+        """A trial's part is on disk: list it (its row read back from the part if the
+        caller has none), link it when due, and hand it to the strategy."""
+        if row is None or row.status != status:
+            try:
+                row = part_row(path, tid, read_data=False)[1]
+            except ResultsError:
+                row = None
+        self._rows[tid] = row
         self._linked(tid, status)
         self.strategy.placed(self, tid)
-
-    @staticmethod
-    def _row_of(path: Path, tid: str) -> TrialSummary | None:
-        """The listing row of the part just placed, read back from it (as a reader would)."""
-        try:
-            return part_row(path, tid, read_data=False)[1]
-        except ResultsError:
-            return None
 
     def _yielding_space(self, write: Callable[[bool], None]) -> None:
         """``write(first)`` a part file; should it fail while the strategy holds disk
@@ -298,7 +300,8 @@ class RunWriter:
         """
         new = tid not in self._trials
         self._trials[tid] = status
-        if not new:  # links are by name: a replaced part needs no new index
+        if not new:  # links are by name: a replaced part's index is rewritten for its row only
+            self._listing_changed = True  # (at close; readers re-read parts newer than the index)
             return
         self._unlinked += 1
         linked = len(self._trials) - self._unlinked
@@ -345,7 +348,8 @@ class RunWriter:
 
     def close(self) -> None:
         """Release the writer lock; the run stays resumable (linked form unless finalized)."""
-        if (self._unlinked or self._root_changed) and not self._finalized and not self._closed:
+        if (self._unlinked or self._root_changed or self._listing_changed) \
+                and not self._finalized and not self._closed:
             with suppress(OSError, ResultsError):  # else resume adopts the parts
                 self._write_index()
         self.strategy.close()
@@ -411,7 +415,8 @@ class RunWriter:
         return needed
 
     def _write_listing(self, f: h5py.File) -> None:
-        """The run's trial listing into the new run file ``f`` (see :mod:`.listing`)."""
+        """The run's trial listing, ``/summary``, into the new run file ``f`` (:mod:`.listing`)."""
+        write_listing(f, [self._rows.get(tid) for tid in self.trial_ids()], self._comp)
 
     def _write_index(self, *, exclusive: bool = False) -> None:
         with self._h5(self.path, exclusive=exclusive) as f:
@@ -421,7 +426,7 @@ class RunWriter:
                 g[tid] = h5py.ExternalLink(f"{self.parts.name}/{tid}.h5", f"/trials/{tid}")
             self._write_listing(f)
         self._unlinked = 0
-        self._root_changed = False
+        self._root_changed = self._listing_changed = False
         self._index_time = time.monotonic()
 
     def _split(self, tids: list[str]) -> None:
