@@ -85,13 +85,11 @@ def check(recipes: List[Path] = typer.Argument(..., help="recipe files"),
 
     problems: list[str] = []
     for path in recipes:
-        warnings: list = []
         try:
-            _, trials = compile_file(path, set_ or [], warnings)
+            _, trials = compile_file(path, set_ or [])
         except (InputError, InputErrors) as exc:
             problems.append(str(exc))
             continue
-        _warn(warnings)
         if preflight:
             from .runtime.preflight import preflight as run_preflight
             from .runtime.process import settle_for_run
@@ -116,26 +114,18 @@ def check(recipes: List[Path] = typer.Argument(..., help="recipe files"),
 def compile_cmd(recipe: Path = typer.Argument(..., help="recipe file"),
                 output: Optional[Path] = typer.Option(None, "-o", "--output",
                                                       help="write the trial list (.yaml or .json)"),
-                set_: Optional[List[str]] = SetOption, force: bool = ForceOption,
-                trial_format: int = typer.Option(
-                    2, "--trial-format", help="trial-list format version: 2 (each trial only "
-                    "where it differs from the shared defaults) or 1 (every trial whole)")):
+                set_: Optional[List[str]] = SetOption, force: bool = ForceOption):
     """Compile a recipe into a deterministic, reviewable trial list."""
     from .errors import Location
-    from .loading import compile_file
+    from .loading import compile_file, dump_trials
     from .outputs import check_output, write_atomic
-    from .trialfile import dumps
 
-    if trial_format not in (1, 2):
-        raise InputError(f"must be 1 or 2 (got {trial_format})", key="--trial-format")
     if output is not None:  # refused before any work: nothing is written on an error
         if output.suffix not in (".yaml", ".yml", ".json"):
             raise InputError("output must end in .yaml, .yml or .json", key="-o",
                              location=Location(str(output)))
         check_output(output, force=force, inputs=recipe_inputs(recipe))
-    warnings: list = []
-    loaded, trials = compile_file(recipe, set_ or [], warnings)
-    _warn(warnings)
+    loaded, trials = compile_file(recipe, set_ or [])
     from .summary import print_summary
 
     if output is not None:
@@ -143,16 +133,9 @@ def compile_cmd(recipe: Path = typer.Argument(..., help="recipe file"),
 
         rel = os.path.relpath(recipe.resolve(), output.resolve().parent)
         trials = trials.model_copy(update={"recipe_file": rel, "overrides": list(set_ or [])})
-        text = dumps(trials, "json" if output.suffix == ".json" else "yaml", trial_format)
-        write_atomic(output, text, force=force, inputs=[("recipe", recipe), ("rig", loaded.rig_path)])
+        write_atomic(output, dump_trials(trials, "json" if output.suffix == ".json" else "yaml"),
+                     force=force, inputs=[("recipe", recipe), ("rig", loaded.rig_path)])
     print_summary(trials, output, rig=loaded.rig)
-
-
-def _warn(warnings) -> None:
-    """The compiler's warnings of a recipe that compiles: stderr, one line each; the
-    exit code stays 0 (a recording window that overlaps a ramp, cpsrecipe/ramps.py)."""
-    for w in warnings:
-        _err(str(w))
 
 
 def recipe_inputs(source: Path) -> list[tuple[str, Optional[Path]]]:
@@ -245,8 +228,13 @@ def run(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml
         drive_ranges: Optional[List[str]] = typer.Option(
             None, "--drive-ranges", help="daq: the command range each drive is set to, e.g. "
             "theta=pitch (required for every axis with named ranges; checked against the "
-            "trials')")):
+            "trials')"),
+        compression: Optional[str] = typer.Option(
+            None, "--compression", help="blosc (default: the fastest; h5dump and MATLAB need "
+            "the HDF5 plugin), gzip (any HDF5 reader), lzf (h5py only), none (the largest)")):
     """Run a recipe's trials on a backend; results go to results/<recipe>-<UTC time>.h5."""
+    if compression is not None:
+        check_compression(compression, resume)
     if output is not None and resume is not None:
         raise InputError("give either -o or --resume, not both", key="-o")
     if rerun_broken and resume is None:
@@ -282,7 +270,7 @@ def run(source: Path = typer.Argument(..., help="recipe or compiled .trials.yaml
 
             check_output(output, folder_must_exist=False)
         _run(source, backend, device, trials, set_, output, seed, resume, workers, scheduler,
-             log, pool, rerun_broken, drive_ranges=drive_ranges)
+             log, pool, rerun_broken, drive_ranges=drive_ranges, compression=compression)
     except BaseException:
         if pool is not None:
             pool.close(cancel=True)
@@ -320,8 +308,24 @@ def _latched_estops(*folders: Path) -> None:
                              f"clear it with: cps estop --clear --dir {folder}", key="estop")
 
 
+#: ``cps run --compression``: the results' dataset filters (``RunWriter.create`` keywords)
+RUN_COMPRESSIONS = {"blosc": {"compression": "blosc-lz4", "compression_opts": 5},
+                    "gzip": {"compression": "gzip", "compression_opts": 4},
+                    "lzf": {"compression": "lzf", "compression_opts": None},
+                    "none": {"compression": "none", "compression_opts": None}}
+
+
+def check_compression(compression: str, resume: Optional[Path]) -> None:
+    if compression not in RUN_COMPRESSIONS:
+        raise InputError(f"unknown compression {compression!r}; --compression is one of "
+                         f"{', '.join(RUN_COMPRESSIONS)}", key="--compression")
+    if resume is not None:
+        raise InputError("a resume writes with the compression its file records; give no "
+                         "--compression", key="--compression")
+
+
 def _run(source, backend, device, trials, set_, output, seed, resume, workers, scheduler, log,
-         pool, rerun_broken=False, drive_ranges=None) -> None:
+         pool, rerun_broken=False, drive_ranges=None, compression=None) -> None:
     from .runtime.source import run_source
 
     if resume is not None:
@@ -354,6 +358,8 @@ def _run(source, backend, device, trials, set_, output, seed, resume, workers, s
                        resume=resume, select=selection, workers=workers, scheduler=scheduler,
                        log=log, rerun_broken=rerun_broken)
     opening = check_run(src, **run_options)  # envelope, resume: all before anything is written
+    if compression is not None:
+        opening.compression = dict(RUN_COMPRESSIONS[compression])
     if on_rig:
         from .runtime.daq.backend import preflight
 

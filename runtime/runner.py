@@ -91,6 +91,7 @@ class Opening:
     state: Optional[RunState] = None    # a resume: the file as inspected
     rerun_broken: bool = False
     trials: list = field(default_factory=list)   # the selected trials (check_run)
+    compression: dict = field(default_factory=lambda: dict(COMPRESSION))   # a new file's
 
     @property
     def durable(self) -> bool:  # fsync on the rig; the sim's trials are regenerable
@@ -106,7 +107,7 @@ class Opening:
                 self.path.parent.mkdir(parents=True, exist_ok=True)
                 writer = RunWriter.create(self.path, root_attrs(self.src, self.backend, self.device,
                                                                 self.seed, self.log),
-                                          durable=self.durable, **COMPRESSION)
+                                          durable=self.durable, **self.compression)
             else:
                 writer = RunWriter.resume(self.path, durable=self.durable, state=self.state,
                                           drop_broken=self.rerun_broken)

@@ -3,6 +3,7 @@ own reader in a process that has no HDF5 plugin, and compared with the HDF5 orig
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import subprocess
 import sys
@@ -126,9 +127,10 @@ def test_netcdf_reads_back_with_xarray(run):
         np.savez(sys.argv[2], **out)
     """, str(nc), str(run.parent / "nc.npz"))
     _compare(run, np.load(run.parent / "nc.npz"))
-    try:  # the netCDF C library too, when installed: the file is netCDF-4, not just HDF5
-        import netCDF4  # noqa: F401
-    except ImportError:
+    # the netCDF C library too, when installed: the file is netCDF-4, not just HDF5.  Only in
+    # the subprocess: importing netCDF4 sets HDF5_PLUGIN_PATH to its own plugins for this
+    # process and its children, whose HDF5 then loads a Blosc built for another HDF5
+    if importlib.util.find_spec("netCDF4") is None:
         return
     read_back("""
         import sys, netCDF4
@@ -214,3 +216,59 @@ def test_refusals(run, tmp_path):
     assert export(run, "--to", "csv", "-o", folder).returncode == 2
     assert export(run, "--to", "csv", "-o", folder, "--force").returncode == 0
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []   # no temporaries
+
+
+@pytest.fixture(scope="module")
+def compressed_runs(tmp_path_factory) -> dict[str, Path]:
+    """One short trial, the same seed, written with each --compression."""
+    d = tmp_path_factory.mktemp("compression")
+    out = {}
+    for comp in ("blosc", "gzip", "none"):
+        out[comp] = d / f"{comp}.h5"
+        done = subprocess.run([CPS, "run", str(ROOT / "recipes" / "passive-pitch-validation.yaml"),
+                               "--trials", "2", "--set", "trial.duration=6 / f", "--set",
+                               "trial.cycles=2", "--set", "trial.skip_cycles=1",
+                               "--compression", comp, "-o", str(out[comp])],
+                              capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, f"--compression {comp}: {done.stderr}"
+    return out
+
+
+@pytest.mark.parametrize("comp", ["gzip", "none"])
+def test_run_compression_needs_no_plugin(compressed_runs, comp):
+    """gzip (deflate) and none use only the filters built into every HDF5 library (deflate,
+    shuffle, fletcher32), so h5py without hdf5plugin -- like h5dump or MATLAB -- reads
+    them; the samples equal the Blosc run's of the same seed."""
+    path = compressed_runs[comp]
+    read_back("""
+        import json, sys, h5py, numpy as np
+        BUILT_IN = {1, 2, 3}          # H5Z_FILTER_DEFLATE, SHUFFLE, FLETCHER32
+        out = {}
+        with h5py.File(sys.argv[1], "r") as f:
+            assert json.loads(f.attrs["compression"])["compression"] == sys.argv[3]
+            def visit(name, obj):
+                if isinstance(obj, h5py.Dataset):
+                    plist = obj.id.get_create_plist()
+                    ids = {plist.get_filter(i)[0] for i in range(plist.get_nfilters())}
+                    assert ids <= BUILT_IN and 3 in ids, (name, ids)
+                    out[name] = obj[()]
+            f["trials/0002"].visititems(visit)
+        np.savez(sys.argv[2], **out)
+    """, str(path), str(path.with_suffix(".npz")), comp)
+    got = np.load(path.with_suffix(".npz"))
+    want = original(compressed_runs["blosc"])["0002"]["datasets"]
+    assert {k for k in got.files} >= {"time", "load", "axes/theta/measured"}
+    for name in ("time", "load", *(f"axes/{a}/{q}" for a in AXES for q in ("command", "measured"))):
+        np.testing.assert_array_equal(got[name], want[name])
+    sizes = {c: p.stat().st_size for c, p in compressed_runs.items()}
+    assert sizes["none"] > 1.5 * max(sizes["gzip"], sizes["blosc"])
+
+
+def test_run_compression_refusals(compressed_runs):
+    recipe = str(ROOT / "recipes" / "passive-pitch-validation.yaml")
+    bad = subprocess.run([CPS, "run", recipe, "--compression", "zip"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "--compression is one of blosc, gzip, lzf, none" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1
+    resume = subprocess.run([CPS, "run", recipe, "--resume", str(compressed_runs["gzip"]),
+                             "--compression", "gzip"], capture_output=True, text=True)
+    assert resume.returncode == 2 and "give no --compression" in resume.stderr
