@@ -21,9 +21,13 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))   # the shared helpers
+
+from cpsrecipe.runtime.process import configure  # noqa: E402
+
+configure()   # as the cps executable: one BLAS thread, numba's cache (before numpy loads)
+
+import numpy as np  # noqa: E402
 
 from helpers.emulated_runs import (HEAVE_Z, STOPS, first_trial, make_project, run,  # noqa: E402
                                    stop_latency)
