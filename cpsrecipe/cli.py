@@ -85,11 +85,13 @@ def check(recipes: List[Path] = typer.Argument(..., help="recipe files"),
 
     problems: list[str] = []
     for path in recipes:
+        warnings: list = []
         try:
-            _, trials = compile_file(path, set_ or [])
+            _, trials = compile_file(path, set_ or [], warnings)
         except (InputError, InputErrors) as exc:
             problems.append(str(exc))
             continue
+        _warn(warnings)
         if preflight:
             from .runtime.preflight import preflight as run_preflight
             from .runtime.process import settle_for_run
@@ -114,18 +116,26 @@ def check(recipes: List[Path] = typer.Argument(..., help="recipe files"),
 def compile_cmd(recipe: Path = typer.Argument(..., help="recipe file"),
                 output: Optional[Path] = typer.Option(None, "-o", "--output",
                                                       help="write the trial list (.yaml or .json)"),
-                set_: Optional[List[str]] = SetOption, force: bool = ForceOption):
+                set_: Optional[List[str]] = SetOption, force: bool = ForceOption,
+                trial_format: int = typer.Option(
+                    2, "--trial-format", help="trial-list format version: 2 (each trial only "
+                    "where it differs from the shared defaults) or 1 (every trial whole)")):
     """Compile a recipe into a deterministic, reviewable trial list."""
     from .errors import Location
-    from .loading import compile_file, dump_trials
+    from .loading import compile_file
     from .outputs import check_output, write_atomic
+    from .trialfile import dumps
 
+    if trial_format not in (1, 2):
+        raise InputError(f"must be 1 or 2 (got {trial_format})", key="--trial-format")
     if output is not None:  # refused before any work: nothing is written on an error
         if output.suffix not in (".yaml", ".yml", ".json"):
             raise InputError("output must end in .yaml, .yml or .json", key="-o",
                              location=Location(str(output)))
         check_output(output, force=force, inputs=recipe_inputs(recipe))
-    loaded, trials = compile_file(recipe, set_ or [])
+    warnings: list = []
+    loaded, trials = compile_file(recipe, set_ or [], warnings)
+    _warn(warnings)
     from .summary import print_summary
 
     if output is not None:
@@ -133,9 +143,16 @@ def compile_cmd(recipe: Path = typer.Argument(..., help="recipe file"),
 
         rel = os.path.relpath(recipe.resolve(), output.resolve().parent)
         trials = trials.model_copy(update={"recipe_file": rel, "overrides": list(set_ or [])})
-        write_atomic(output, dump_trials(trials, "json" if output.suffix == ".json" else "yaml"),
-                     force=force, inputs=[("recipe", recipe), ("rig", loaded.rig_path)])
+        text = dumps(trials, "json" if output.suffix == ".json" else "yaml", trial_format)
+        write_atomic(output, text, force=force, inputs=[("recipe", recipe), ("rig", loaded.rig_path)])
     print_summary(trials, output, rig=loaded.rig)
+
+
+def _warn(warnings) -> None:
+    """The compiler's warnings of a recipe that compiles: stderr, one line each; the
+    exit code stays 0 (a recording window that overlaps a ramp, cpsrecipe/ramps.py)."""
+    for w in warnings:
+        _err(str(w))
 
 
 def recipe_inputs(source: Path) -> list[tuple[str, Optional[Path]]]:
@@ -538,6 +555,23 @@ def report(results: Path = typer.Argument(..., help="results file (.h5)"),
         check_output(results.with_suffix(".html"), inputs=inputs)
     with _reading_results(results, inertia, drag):
         report_command(results, output, inertia=inertia, drag=drag, settings=settings)
+
+
+@app.command()
+@handles_errors
+def export(results: Path = typer.Argument(..., help="results file (.h5)"),
+           to: str = typer.Option(..., "--to", help="mat (MATLAB v5), netcdf (netCDF-4) or csv "
+                                                     "(a folder, one file per trial)"),
+           output: Optional[Path] = typer.Option(None, "-o", "--output",
+                                                 help="default: beside the results, .mat, .nc "
+                                                      "or <run>-csv/"),
+           force: bool = ForceOption):
+    """A results file as MATLAB, netCDF or CSV files: no HDF5 plugin needed to read them."""
+    from .export import export_command
+
+    with _reading_results(results, None, None):
+        out, n = export_command(results, to, output, force=force)
+    print(f"{out}: {n} trials ({to})")
 
 
 def _results_inputs(results: Path, inertia: Optional[Path], drag: Optional[Path]):
