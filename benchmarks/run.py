@@ -12,6 +12,8 @@ import and cache-loading costs are counted where a user would pay them):
 
 - the first run after an install (numba's cache empty) and the next one;
 - compile throughput (trials/s, envelope checks included) on a 100,000-trial grid;
+- ``cps compile -o``, the whole command, on that grid (trial-list format 2) and, side by side
+  on a 5,000-trial grid, formats 2 and 1 and the commit before format 2;
 - simulation speed (simulated s per wall s) per paper recipe, end to end through
   ``cps run`` (process start, compile, simulate, write and consolidate the HDF5),
   pinned to one core with ``taskset``;
@@ -166,6 +168,57 @@ def bench_compile(tmp: Path, recipe_text: str = GRID_RECIPE, sine: bool = True) 
               "target_trials_per_s": 20000}
     if sine:
         result["sine_ramp_cycles"] = bench_compile(tmp, SINE_GRID_RECIPE, sine=False)
+    return result
+
+
+#: the commit before trial-list format 2 (issue 14 item 9): its `cps compile -o` is timed
+#: beside this checkout's in the same run
+TRIAL_LIST_BASE = "467ed05f0e7c7cdf9b458b5733881bc130adf49a"
+
+
+def bench_compile_output(tmp: Path, base_trials: int = 5_000) -> dict:
+    """``cps compile GRID -o grid.trials.yaml``, the whole command, for the 100,000-trial
+    grid (format 2) and, side by side, for a ``base_trials`` grid: this checkout (formats 2
+    and 1) and the commit before format 2 (``TRIAL_LIST_BASE``, its source run by this
+    installation's python; 100,000 trials of it would take ~12 min).  Each output is
+    loaded back and compared with the compile."""
+    (tmp / "pyproject.toml").write_text("")
+    (tmp / "rigs").mkdir(exist_ok=True)
+    shutil.copy(ROOT / "recipes" / "rigs" / "isu-4axis.yaml", tmp / "rigs")
+    full = GRID_RECIPE.format(rig="rigs/isu-4axis.yaml")
+    st_to = 0.10 + 0.0005 * (base_trials // 100 - 1)
+    small = full.replace("to: 0.5995", f"to: {st_to:.4f}")
+    (tmp / "grid.yaml").write_text(full)
+    (tmp / "grid-small.yaml").write_text(small)
+    base = tmp / "base-source"
+    base.mkdir(exist_ok=True)
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", TRIAL_LIST_BASE, "cpsrecipe"],
+                             capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(base)], input=archive, check=True)
+    base_cps = [PY, "-P", "-c", f"import sys; sys.path.insert(0, {str(base)!r}); "
+                "sys.argv[0] = 'cps'; from cpsrecipe.entry import main; main()"]
+
+    def one(cmd: list[str], recipe: str, out: str, *extra: str) -> dict:
+        wall, rss, _ = timed([*cmd, "compile", recipe, "-o", out, "--force", *extra], cwd=tmp)
+        n = 100_000 if recipe == "grid.yaml" else base_trials
+        return {"trials": n, "seconds": wall, "trials_per_s": n / wall, "peak_rss_mb": rss / 1024,
+                "file_mb": (tmp / out).stat().st_size / 1e6,
+                "lines": sum(1 for _ in open(tmp / out, "rb"))}
+
+    result = {"target_trials_per_s": 20000, "base_commit": TRIAL_LIST_BASE[:12],
+              "format2_100k": one([CPS], "grid.yaml", "grid.trials.yaml"),
+              "format2_small": one([CPS], "grid-small.yaml", "small-v2.trials.yaml"),
+              "format1_small": one([CPS], "grid-small.yaml", "small-v1.trials.yaml",
+                                   "--trial-format", "1"),
+              "base_small": one(base_cps, "grid-small.yaml", "small-base.trials.yaml")}
+    check = ("import sys, yaml; from cpsrecipe.loading import compile_file; "
+             "from cpsrecipe.trialfile import from_data; _, tl = compile_file('grid-small.yaml'); "
+             "L = getattr(yaml, 'CSafeLoader', yaml.SafeLoader); "
+             "ok = [from_data(yaml.load(open(f), Loader=L)).model_dump_json() == tl.model_dump_json() "
+             "for f in sys.argv[1:]]; print(all(ok))")
+    _, _, out = timed([PY, "-P", "-c", check, "small-v2.trials.yaml", "small-v1.trials.yaml"],
+                      cwd=tmp)
+    result["read_back_equal"] = out.stdout.strip() == "True"
     return result
 
 
@@ -390,6 +443,13 @@ def report(results: dict) -> None:
          f"{c['trials_per_s']:,.0f} trials/s (target >= 20,000)"
          + (f"; sine with ramp_cycles {c['sine_ramp_cycles']['trials_per_s']:,.0f} trials/s, "
             f"{c['sine_ramp_cycles']['peak_rss_mb']:.0f} MB" if "sine_ramp_cycles" in c else ""))
+    line("compile -o", "compile_output", lambda c: (
+         f"{c['format2_100k']['trials']:,} trials in {c['format2_100k']['seconds']:.2f} s = "
+         f"{c['format2_100k']['trials_per_s']:,.0f} trials/s, {c['format2_100k']['file_mb']:.0f} MB, "
+         f"peak {c['format2_100k']['peak_rss_mb']:.0f} MB (target >= 20,000 trials/s); "
+         f"{c['base_small']['trials']:,} trials: format 2 {c['format2_small']['trials_per_s']:,.0f}, "
+         f"format 1 {c['format1_small']['trials_per_s']:,.0f}, commit {c['base_commit']} "
+         f"{c['base_small']['trials_per_s']:,.0f} trials/s; read back equal: {c['read_back_equal']}"))
     line("store", "store", lambda s: f"{s['write_mb_per_s']:.0f} MB/s raw written, finalize "
          f"{s['finalize_s']:.2f} s for {s['raw_mb']:.0f} MB")
     for r in results.get("recipes", []) if isinstance(results.get("recipes"), list) else []:
@@ -455,6 +515,7 @@ def main() -> None:
         section(results, "first_run", output, bench_first_run, tmp)
         section(results, "warm_up", output, warm_up, tmp)
         section(results, "compile", output, bench_compile, tmp)
+        section(results, "compile_output", output, bench_compile_output, tmp / "compile-output")
         section(results, "store", output, bench_store, tmp)
         section(results, "recipes", output, bench_recipes, tmp,
                 ["passive-pitch-validation"] if args.quick else PAPER)

@@ -72,8 +72,8 @@ def pieces(trials: TrialList, fmt: str = "yaml", version: int = WRITTEN_VERSION)
     _block(data, 0, "", set(), out)
     out.append("defaults:" + (" {}\n" if not defaults else "\n"))
     _block(defaults, 1, "", varies, out)
-    out.append("trials:" + (" []\n" if not rows else "\n"))
-    return out + body
+    out.append("trials:" + (" []\n" if not rows else ""))
+    return out + body + (["\n"] if rows else [])
 
 
 #: trials made into text at a time (the text of a chunk's columns is held at once)
@@ -101,9 +101,9 @@ def _entries(rows: list, offset: int, first: Trial, varies: set, yaml: bool) -> 
                          if texts[i])
             lines.append(json.dumps(entry, allow_nan=False))
         return ",\n".join(lines)
-    heads = [f"- id: {_scalar(t.id)}\n  sweep: " for t in rows]
+    heads = [f"\n- id: {_scalar(t.id)}\n  sweep: " for t in rows]
     sweep = _sweep_column([t.sweep for t in rows])
-    index = ["" if x == offset + i else f"  index: {x}\n" for i, x in enumerate(indices)]
+    index = ["" if x == offset + i else f"\n  index: {x}" for i, x in enumerate(indices)]
     lines = [column for _, column, _ in columns]
     return "".join(map("".join, zip(heads, sweep, index, *lines)))
 
@@ -122,10 +122,14 @@ def _column(values: list, d: Any, path: str, columns: list) -> None:
         if values.count(d) == n and (kind is not float or d != 0.0) and \
                 (kind in (str, int, bool) or d is None or "0.0" not in _texts([d])[0]):
             return  # all equal (a float zero or a list with one may be -0.0: by text)
-        mine, prefix = _texts([d])[0], f"  {path}: "
-        lines = [prefix + t + "\n" if t != mine else "" for t in _texts(values)]
-        if lines.count("") != n:
-            columns.append((path, lines, values))
+        mine, texts = _texts([d])[0], _texts(values)
+        same = texts.count(mine)
+        if same == n:
+            return
+        lines = list(map(f"\n  {path}: ".__add__, texts))
+        if same:
+            lines = ["" if t == mine else line for t, line in zip(texts, lines)]
+        columns.append((path, lines, values))
         return
     if len(set(map(id, values))) == 1 and values[0] is d:
         return
@@ -141,7 +145,7 @@ def _column(values: list, d: Any, path: str, columns: list) -> None:
         subs = list(map(_DICT, values if shaped else
                         [v if good else d for v, good in zip(values, ok)]))
     if not shaped:  # a trial's value of another shape: written whole
-        columns.append((path, ["" if good else f"  {path}: {_flow(_plain(v))}\n"
+        columns.append((path, ["" if good else f"\n  {path}: {_flow(_plain(v))}"
                                for v, good in zip(values, ok)], values))
     for name in keys:
         _column(list(map(itemgetter(name), subs)), own[name], f"{path}.{name}", columns)
@@ -168,10 +172,10 @@ def _sweep_column(sweeps: list) -> list:
     """Each trial's sweep point as a flow mapping line."""
     keys = tuple(sweeps[0]) if sweeps else ()
     if not keys or not all(type(s) is dict and tuple(s) == keys for s in sweeps):
-        return [_flow(s) + "\n" for s in sweeps]
+        return [_flow(s) for s in sweeps]
     parts = [[f"{_scalar(k)}: {t}" for t in _texts(list(map(itemgetter(k), sweeps)))]
              for k in keys]
-    return ["{" + ", ".join(row) + "}\n" for row in zip(*parts)]
+    return ["{" + ", ".join(row) + "}" for row in zip(*parts)]
 
 
 _FIELDS: dict[type, tuple[str, ...]] = {}
@@ -220,9 +224,13 @@ def _scalar(v: Any) -> str:
     if t is str:
         out = _SCALARS.get(v)
         if out is None:
-            out = v if _PLAIN.match(v) and _resolves_to_str(v) else \
-                _YAML_ESCAPE.sub(_escape, json.dumps(v, ensure_ascii=False))
-            if len(_SCALARS) < 100_000:
+            if _PLAIN.match(v) and _resolves_to_str(v):
+                out = v
+            elif v.isascii() and v.isprintable() and '"' not in v and "\\" not in v:
+                return f'"{v}"'  # an id, a label: quoted as is (not kept: each is new)
+            else:
+                out = _YAML_ESCAPE.sub(_escape, json.dumps(v, ensure_ascii=False))
+            if len(_SCALARS) < 10_000:
                 _SCALARS[v] = out
         return out
     if v is None:

@@ -216,6 +216,10 @@ class TrialList(Frozen):
 
     def usage(self) -> dict[str, dict[str, float]]:
         """Peak usage per axis and quantity over all trials (fraction of the limit)."""
+        usages = [t.usage for t in self.trials]
+        fast = _same_shape_usage(usages)
+        if fast is not None:
+            return fast
         out: dict[str, dict[str, float]] = {}
         groups: dict[tuple, list] = {}  # trials by the axes and quantities they name
         for trial in self.trials:
@@ -229,3 +233,19 @@ class TrialList(Frozen):
                     dst[q] = max(dst.get(q, 0.0), max(map(itemgetter(q), per_axis)))
         return out
 
+
+def _same_shape_usage(usages: list) -> Optional[dict[str, dict[str, float]]]:
+    """:meth:`TrialList.usage` when every trial names the first one's axes and quantities
+    (the usual case: one pass per quantity, in C), else None."""
+    if not usages or set(map(len, usages)) != {len(usages[0])}:
+        return None
+    out: dict[str, dict[str, float]] = {}
+    try:
+        for axis, quantities in usages[0].items():
+            per_axis = list(map(itemgetter(axis), usages))
+            if set(map(len, per_axis)) != {len(quantities)}:
+                return None
+            out[axis] = {q: max(0.0, max(map(itemgetter(q), per_axis))) for q in quantities}
+    except KeyError:  # a trial names another axis or quantity
+        return None
+    return out
