@@ -166,3 +166,31 @@ def test_eh_baseline_fits_the_sensor_the_paper_used(tmp_path):
     assert out.returncode == 0, out.stdout + out.stderr
     use = dict(re.findall(r"(Fx|Fy|Fz|Mx|My|Mz) (\d+) %", out.stdout))
     assert int(use["Mx"]) < 100 and int(use["Fy"]) < 100, out.stdout
+
+
+def test_passive_pitch_resonance_stays_near_the_natural_frequency(tmp_path):
+    """Section 3.2's active heave / passive pitch (Fig. 7): with the stall model the pitch
+    amplitude still peaks near f/f_n = 1 (about the quarter-chord pivot the attached lift has
+    no moment, so stall changes the peak little: 32 deg, theodorsen 33 deg) and falls off on
+    both sides; a real cps run and cps analyze of the shipped recipe on six frequencies."""
+    import csv
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    cps = str(Path(sys.executable).with_name("cps"))
+    out, table = tmp_path / "ppv.h5", tmp_path / "ppv.csv"
+    ratios = [0.5, 0.7, 0.9, 1.1, 1.5, 2.1]
+    for args in (["run", str(root / "recipes" / "passive-pitch-validation.yaml"), "-o", str(out),
+                  "--set", "simulation.hydro=dynamic_stall", "--set", "sweep.repeats=1",
+                  "--set", f"sweep.grid.f_ratio=[{', '.join(map(str, ratios))}]"],
+                 ["analyze", str(out), "-o", str(table)]):
+        done = subprocess.run([cps, *args], capture_output=True, text=True, timeout=1200,
+                              cwd=tmp_path)
+        assert done.returncode == 0, done.stdout + done.stderr
+    rows = list(csv.DictReader(table.open()))
+    theta0 = {float(r["f_ratio"]): math.degrees(float(r["theta0 [rad]"])) for r in rows}
+    peak = max(theta0, key=theta0.get)
+    assert 0.7 <= peak <= 1.1, theta0
+    assert theta0[0.5] < 0.5 * theta0[peak] and theta0[2.1] < 0.8 * theta0[peak], theta0
