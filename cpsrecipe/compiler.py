@@ -128,9 +128,10 @@ class _Compiler:
         """Record a defined name's dimension (None where it cannot be known)."""
         self.defined.setdefault(name, path)
         try:
-            self.dims[name] = self.dimension(value, path)
+            d = self.dimension(value, path)
         except _Failed:
-            self.dims[name] = None
+            d = None
+        self.dims[name] = None if d is None else d.named()
 
     def positive(self, col: np.ndarray, path: str, what: str, *, allow_zero=False) -> None:
         bad = col < 0 if allow_zero else col <= 0
@@ -284,7 +285,7 @@ class _Compiler:
                     raise _Failed
         except _Failed:
             out = None
-        self.dims[name] = out
+        self.dims[name] = None if out is None else out.named()
 
     def piv_plane_count(self) -> int:
         """The number of PIV planes, without making them (0 without PIV)."""

@@ -287,8 +287,10 @@ def dimension_of(source: str, dims: Mapping[str, Optional[Dimension]]) -> Option
 def _sum(a, b, source, what="adds"):
     if a is None or b is None:
         return None
+    if a.pure and b.pure:
+        return Dimension((), True, a.plain or b.plain)
     if a.pure:
-        return Dimension(b.base, b.pure)
+        return b
     if b.pure or a.base == b.base:
         return a
     raise ExpressionError(f"{source!r} {what} {describe(a)} and {describe(b)}")
@@ -309,7 +311,7 @@ def _dim(node, dims, source) -> Optional[Dimension]:
         a, b = _dim(node.left, dims, source), _dim(node.right, dims, source)
         if a is None or b is None:
             return None
-        return a * b if isinstance(node, nodes.Mul) else a / b
+        return a * b if isinstance(node, nodes.Mul) else a / b  # None: not known
     if isinstance(node, nodes.Mod):
         return _dim(node.left, dims, source)
     if isinstance(node, nodes.Pow):
@@ -317,7 +319,7 @@ def _dim(node, dims, source) -> Optional[Dimension]:
         if a is None or b is None:
             return None
         if not a.base:
-            return Dimension((), a.pure and b.pure)
+            return Dimension((), a.pure and b.pure, a.plain) if b.pure else None
         k = _constant(node.right)
         return a.power(k) if k is not None else None
     if isinstance(node, nodes.Call) and isinstance(node.node, nodes.Name):

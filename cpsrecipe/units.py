@@ -253,21 +253,31 @@ class Dimension:
 
     base: tuple = ()
     pure: bool = False
+    plain: bool = False   # a name given as a plain number (SI of some unit, not said which)
 
-    def __mul__(self, other: "Dimension") -> "Dimension":
+    def __mul__(self, other: "Dimension") -> "Dimension | None":
         return self._combine(other, 1.0)
 
-    def __truediv__(self, other: "Dimension") -> "Dimension":
+    def __truediv__(self, other: "Dimension") -> "Dimension | None":
         return self._combine(other, -1.0)
 
-    def _combine(self, other: "Dimension", sign: float) -> "Dimension":
+    def _combine(self, other: "Dimension", sign: float) -> "Dimension | None":
+        """A product or quotient; with a plain-number name and a quantity it is not known
+        (``I: 0.0025`` may be kg m^2 in SI: I (2 pi f)^2 is then a torsional stiffness)."""
+        if (self.plain and not other.pure) or (other.plain and not self.pure):
+            return None
         exps = dict(self.base)
         for name, e in other.base:
             exps[name] = exps.get(name, 0.0) + sign * e
-        return Dimension(_normal(exps), self.pure and other.pure)
+        return Dimension(_normal(exps), self.pure and other.pure, self.plain or other.plain)
 
     def power(self, k: float) -> "Dimension":
-        return Dimension(_normal({n: e * k for n, e in self.base}), self.pure)
+        return Dimension(_normal({n: e * k for n, e in self.base}), self.pure, self.plain)
+
+    def named(self) -> "Dimension":
+        """The dimension of a name defined by this value: a plain number becomes a
+        plain-number name (its unit, if any, is not said)."""
+        return PLAIN if self.pure else self
 
     def __str__(self) -> str:
         if not self.base:
@@ -287,6 +297,7 @@ def _normal(exps: dict) -> tuple:
 
 
 PURE = Dimension((), True)
+PLAIN = Dimension((), True, True)
 DIMENSIONLESS = Dimension(())
 
 

@@ -243,22 +243,27 @@ def test_the_right_unit_through_params_and_derive_compiles(work):
         assert out.returncode == 0, (kappa, stiffness, out.stderr)
 
 
-def test_plain_numbers_are_si_at_any_key_but_carry_no_unit(work):
-    """A plain-number parameter fits any key (SI, as written at the key); combined with a
-    quantity it is a ratio: k: 150 (meant N/m) over a mass is not a frequency squared."""
+def test_plain_numbers_are_si_and_leave_a_product_unchecked(work):
+    """A plain-number parameter fits any key (SI, as written at the key), and may be SI of
+    any unit: a product of one with a quantity is not checked (I: 0.0025, meant kg m^2,
+    times (2 pi f)^2 is a torsional stiffness), while a product of quantities is."""
     ok = write(work, passive_pitch(kappa="0.05", stiffness="kappa"), "ok.yaml")
     assert cps("check", ok, cwd=work).returncode == 0
-    text = HEAD + """\
-params: {k: 150, m: 4 kg}
-derive: {f_n: sqrt(k / m) / (2 * pi)}
-trial: {duration: 4 s}
+    text = HEAD.replace("span: 15.2 cm}", "span: 15.2 cm, pivot: 0.25}") + """\
+params: {I: I_VALUE, f: 1 Hz}
+derive: {kappa: I * (2 * pi * f)**2}
+trial: {duration: 3 s}
 axes:
-  Y: {active: {trajectory: cosine, amplitude: 1 cm, frequency: f_n}}
+  theta: {passive: {inertia: 0.0025 kg m^2, stiffness: kappa}}
 """
-    out = cps("check", write(work, text), cwd=work)
+    plain = write(work, text.replace("I_VALUE", "0.0025"), "plain.yaml")
+    out = cps("check", plain, cwd=work)
+    assert out.returncode == 0, out.stderr
+    wrong = write(work, text.replace("I_VALUE", "0.0025 kg"), "wrong.yaml")  # a mass, not kg m^2
+    out = cps("check", wrong, cwd=work)
     assert out.returncode == 2
-    assert "axes.Y.active.frequency: expected a frequency" in out.stderr
-    assert "which is 1 / [mass]^0.5 (derive.f_n at r.yaml:6:10)" in out.stderr
+    assert "axes.theta.passive.stiffness: expected a torsional stiffness" in out.stderr
+    assert "got 'kappa', which is a stiffness ([mass] / [time]^2) (derive.kappa" in out.stderr
 
 
 def test_a_set_override_is_checked_where_it_is_used(work):
@@ -284,6 +289,9 @@ def test_dimensions_follow_the_operands():
     assert dimension_of("sqrt(U / chord)", dims) == q("1 Hz").power(0.5)
     assert dimension_of("chord**-2 * I", dims) == q("1 kg")
     assert dimension_of("chord**n", dims) is None          # a power by a name: unknown
+    dims["k"] = units.PLAIN                                 # k: 150, perhaps N/m in SI
+    assert dimension_of("sqrt(k / I)", dims) is None        # so k / I is not known
+    assert dimension_of("2 * k + 1", dims) == units.PLAIN
     assert dimension_of("U + 2", dims) == q("1 m/s")        # a plain number is SI
     assert dimension_of("max(chord, 0.1)", dims) == q("1 m")
     with pytest.raises(ExpressionError, match="adds a speed .* and a length"):
