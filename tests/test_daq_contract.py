@@ -27,7 +27,7 @@ from cpsrecipe.loading import load_rig  # noqa: E402
 from cpsrecipe.runtime import kernel as K  # noqa: E402
 from cpsrecipe.runtime.daq import status as S  # noqa: E402
 from cpsrecipe.runtime.daq.backend import DaqBackend  # noqa: E402
-from cpsrecipe.runtime.daq.hardware import coerce_counter_hz, frequency_of  # noqa: E402
+from cpsrecipe.runtime.daq.hardware import HardwareError, coerce_counter_hz, frequency_of  # noqa: E402
 from cpsrecipe.runtime.daq.nidaq import NiCommand, NiEncoder, channel_list, load_nidaqmx  # noqa: E402
 from cpsrecipe.runtime.daq.wiring import check_wiring  # noqa: E402
 from cpsrecipe.runtime.plan import hold_plan, move_plan  # noqa: E402
@@ -55,6 +55,9 @@ class FakeInterpreter:
         self.freq: dict[str, float] = {}      # CO.Pulse.Freq of each counter task
         self.stale_writes = False             # a write the counter does not apply
         self.refuse: set[str] = set()         # watchdog calls this device does not support
+        self.di_tasks: set[int] = set()
+        self.products: dict[str, str] = {}    # a second device's product
+        self.di_pending = np.zeros(0, dtype=np.uint32)   # port0 samples not yet read
 
     # tasks
     def create_task(self, name):
@@ -82,12 +85,12 @@ class FakeInterpreter:
         if attr == 0x217B:       # num_chans
             return self.chans.get(task, 1)
         if attr == 0x1223:       # avail_samp_per_chan
-            return self.backlog
+            return len(self.di_pending) if task in self.di_tasks else self.backlog
         return 0
 
     def get_device_attribute_string(self, device, attr):
         self.calls.append(("get_device_attribute_string", device, attr))
-        return self.product
+        return self.products.get(device, self.product)
 
     def internal_get_last_created_chan(self):
         return self._last_chan
@@ -106,6 +109,15 @@ class FakeInterpreter:
     def create_ci_ang_encoder_chan(self, task, counter, *rest):
         self.calls.append(("create_ci_ang_encoder_chan", self.names[task], counter, *rest))
         self._last_chan = counter
+
+    def create_di_chan(self, task, lines, *rest):
+        self.calls.append(("create_di_chan", self.names[task], lines, *rest))
+        self.di_tasks.add(task)
+        self._last_chan = lines
+
+    def read_digital_u32(self, task, n, timeout, fill_mode, data):
+        data[:n], self.di_pending = self.di_pending[:n], self.di_pending[n:]
+        return data, n
 
     def create_do_chan(self, task, lines, *rest):
         self.calls.append(("create_do_chan", self.names[task], lines, *rest))
@@ -326,14 +338,94 @@ def test_product_mismatch_is_refused(fake, tmp_path):
         DaqBackend(four_counter_rig(tmp_path), RIG_FILE.parent, device="Dev1", realtime=False)
 
 
-def test_default_wiring_is_refused_on_the_real_device(fake):
-    rig = load_rig(RIG_FILE)[0]
+def with_wiring(rig, **update):
+    return rig.model_copy(update={"wiring": rig.wiring.model_copy(update=update)})
+
+
+def test_a_freqout_wiring_is_refused_on_the_real_device(fake):
+    rig = with_wiring(load_rig(RIG_FILE)[0], commands={"X": "ctr0", "Y": "ctr1", "Z": "freqout",
+                                                       "theta": "ctr2"}, encoders={"theta": "ctr3"})
     with pytest.raises(InputErrors) as err:
         DaqBackend(rig, RIG_FILE.parent, device="Dev1", realtime=False)
     assert "Z command on freqout" in str(err.value) and "put Z on a counter" in str(err.value)
     assert not fake.named("create_task")          # nothing was configured, nothing moved
     rep = check_wiring(rig, emulated=True)
     assert not rep.errors and any("freqout" in w for w in rep.warnings)
+
+
+def quadrature_lines(counts, a=1, b=2):
+    """port0 samples of an X4 encoder at ``counts``: A high on counts 2, 3 (mod 4), B on 1, 2."""
+    c = np.mod(np.asarray(counts), 4)
+    return ((c >= 2).astype(np.uint32) << a) | (((c + 1) % 4 >= 2).astype(np.uint32) << b)
+
+
+def test_the_shipped_wiring_opens_on_one_pcie_6363(fake):
+    rig = load_rig(RIG_FILE)[0]
+    rep = check_wiring(rig)
+    assert not rep.errors and not rep.warnings
+    be = DaqBackend(rig, RIG_FILE.parent, device="Dev1", realtime=False)
+    try:
+        # the four pulse trains on the four counters, all four expire low
+        co = fake.named("cfg_watchdog_co_expir_states")[0]
+        assert co[2] == "Dev1/ctr0:3" and list(co[3]) == [WatchdogCOExpirState.LOW.value] * 4
+        assert not fake.named("create_ci_ang_encoder_chan")
+        # theta's E3 on port0/line1:2, 25 DI samples per AI sample from the AI start trigger
+        assert fake.named("create_di_chan") == [("create_di_chan", "cps-enc-theta",
+                                                 "Dev1/port0/line1:2", "",
+                                                 LineGrouping.CHAN_FOR_ALL_LINES.value)]
+        assert ("cfg_samp_clk_timing", "cps-enc-theta", 100000.0, "", Edge.RISING.value,
+                AcquisitionType.CONTINUOUS.value, 1000000) in fake.calls
+        assert ("cfg_dig_edge_start_trig", "cps-enc-theta", "/Dev1/ai/StartTrigger",
+                Edge.RISING.value) in fake.calls
+        names = [c[1] for c in fake.named("start_task")]
+        assert "cps-enc-theta" in names and "cps-ft" not in names    # armed before the AI starts
+        be.home()
+        assert [p[2] for p in fake.named("create_co_pulse_chan_freq")] == [
+            "Dev1/ctr0", "Dev1/ctr1", "Dev1/ctr2", "Dev1/ctr3"]
+        # the host decodes the lines: theta turns +3.6 deg (200 counts) and back 1.8 deg
+        enc = be.io.encoders[3]
+        c0 = enc.read()
+        path = np.r_[np.repeat(np.arange(0, 201), 3), np.repeat(np.arange(199, 99, -1), 2)]
+        fake.di_pending = quadrature_lines(path)
+        assert enc.read() - c0 == 100.0
+        fake.di_pending = quadrature_lines([100, 102])             # an edge the sampling missed
+        with pytest.raises(HardwareError, match="skipped a quadrature state at DI sample"):
+            enc.read()
+    finally:
+        be.close()
+    assert "cps-enc-theta" in {c[1] for c in fake.named("clear_task")}
+
+
+def test_the_second_device_arrangement(fake):
+    rig = with_wiring(load_rig(RIG_FILE)[0], encoders={"theta": "Dev2/ctr0"})
+    assert not check_wiring(rig).errors
+    be = DaqBackend(rig, RIG_FILE.parent, device="Dev1", realtime=False)
+    try:
+        assert ("get_device_attribute_string", "Dev2", 0x631) in fake.calls
+        assert [c[2] for c in fake.named("create_ci_ang_encoder_chan")] == ["Dev2/ctr0"]
+    finally:
+        be.close()
+    five = with_wiring(rig, encoders={"theta": "Dev2/ctr0"},
+                       commands={"X": "ctr0", "Y": "ctr1", "Z": "ctr2", "theta": "Dev2/ctr1"})
+    assert any("theta command on Dev2/ctr1" in e for e in check_wiring(five).errors)
+    fake.products["Dev2"] = "USB-6001"
+    with pytest.raises(InputError, match="Dev2 is a USB-6001; the wiring check counted the theta"):
+        DaqBackend(rig, RIG_FILE.parent, device="Dev1", realtime=False)
+
+
+@pytest.mark.parametrize("encoder,message", [
+    ("ctr3", "wiring needs 5 counters but a PCIe-6363 has 4 (ctr0-ctr3): X command ctr0, "
+             "Y command ctr1, Z command ctr2, theta command / theta encoder ctr3"),
+    ("Dev2/ctr4", "theta encoder on Dev2/ctr4: a PCIe-6363 has ctr0-ctr3"),
+    ("port1/line0:1", "theta encoder on port1: a PCIe-6363 samples digital inputs on a clock "
+                      "only on port0"),
+    ("port0/line0:1", "theta encoder on port0/line0:1 shares line0 with the brake"),
+    ("port0/line1:3", "A and B are two adjacent lines of port0"),
+    ("port0/line31:32", "A and B are two adjacent lines of port0 (line0-31)")])
+def test_encoder_wirings_a_pcie_6363_cannot_carry(encoder, message):
+    rig = with_wiring(load_rig(RIG_FILE)[0], encoders={"theta": encoder})
+    errors = check_wiring(rig).errors
+    assert any(message in e for e in errors), errors
 
 
 def test_not_installed_is_one_clear_error():

@@ -82,7 +82,7 @@ def test_locomotion_on_the_emulated_rig(project):
     assert out.returncode == 0, out.stderr
     summary = [line for line in out.stderr.splitlines() if line.startswith("trial 0000 timing")]
     assert len(summary) == 1 and "p50/p99/max" in summary[0] and "missed deadlines" in summary[0]
-    assert "warning: wiring: Z command on freqout" in out.stderr
+    assert "warning: wiring" not in out.stderr      # the shipped wiring fits one PCIe-6363
     with open_results(project / "loco.h5") as f:
         assert f.attrs["backend"] == "daq" and f.attrs["device"] == "emulated"
     (rec,) = trials_of(project / "loco.h5")

@@ -396,12 +396,14 @@ def test_encoder_jump(project):
     rec = first_trial(rep.path)
     assert rec["status"] == "faulted"
     reason = rec["exit_reason"]
-    assert reason.startswith("theta measured position jumped 18 deg in one step > limit 1.48 deg "
+    # the E3 on port0/line1:2 (the shipped wiring): 1000 spurious counts arrive as edges at
+    # one a DI sample, 100 kHz x 1 ms = 100 counts = 1.8 deg in the first step
+    assert reason.startswith("theta measured position jumped 1.8 deg in one step > limit 1.48 deg "
                              "(4 x max_speed x dt + 2 counts)"), reason
     assert f"(trial {trials[0].id})" in reason
     assert_kept(rec, 450, 650)
     m = rec["datasets"]["axes/theta/measured"]
-    assert np.degrees(m[-1] - m[-2]) == pytest.approx(18.0, abs=0.1)
+    assert np.degrees(m[-1] - m[-2]) == pytest.approx(1.8, abs=0.01)
     assert np.max(np.abs(np.diff(m[:-1]))) < np.radians(0.5)
     assert_stopped_at_once(be, rec, K.MEASURED_JUMP + 3)
     assert_safe(be)

@@ -91,17 +91,28 @@ def test_ati_cal_tares_like_the_kernel():
 
 
 # --- wiring -----------------------------------------------------------------------------------
-def test_default_wiring_counts_fit_but_freqout_cannot_make_1_to_2_khz():
+def test_shipped_wiring_fits_one_pcie_6363():
     rep = check_wiring(RIG)
+    assert not rep.errors and not rep.warnings
+    assert any(n.startswith("theta: one counter step") for n in rep.notes)
+    # theta's E3 on port0: 20,000 edges/s at 360 deg/s, 5 samples an edge, a multiple of 4 kHz
+    assert "theta encoder on port0/line1:2: 100 kHz digital input (25 samples per AI sample), " \
+           "0.018 deg a count" in rep.notes
+
+
+def test_freqout_cannot_make_1_to_2_khz():
+    rig = rewired(commands={"X": "ctr0", "Y": "ctr1", "Z": "freqout", "theta": "ctr2"},
+                  encoders={"theta": "ctr3"})
+    rep = check_wiring(rig)
     assert len(rep.errors) == 1 and "Z command on freqout" in rep.errors[0]
     assert "6.25 kHz" in rep.errors[0] and "put Z on a counter" in rep.errors[0]
-    rep = check_wiring(RIG, emulated=True)
+    rep = check_wiring(rig, emulated=True)
     assert not rep.errors and "models it as a counter" in rep.warnings[0]
-    assert any(n.startswith("theta: one counter step") for n in rep.notes)
 
 
 def test_more_counters_than_the_device_has_names_every_signal():
-    rig = rewired(commands={"X": "ctr0", "Y": "ctr1", "Z": "ctr4", "theta": "ctr2"})
+    rig = rewired(commands={"X": "ctr0", "Y": "ctr1", "Z": "ctr4", "theta": "ctr2"},
+                  encoders={"theta": "ctr3"})
     with pytest.raises(InputErrors) as err:
         require_wiring(rig, emulated=True)
     text = str(err.value)

@@ -117,13 +117,16 @@ tunnel:
   max_speed: 1 m/s             # section 2.1
   test_section: [3 m, 1 m, 0.5 m]
 
-wiring:                        # NI PCIe-6363 (4 counters + 1 frequency generator)
+wiring:                        # one NI PCIe-6363 (4 counters; README "Wiring" for the options)
   device: Dev1
   product: PCIe-6363
   ft: [ai0, ai1, ai2, ai3, ai4, ai5]
   ft_terminal: differential
-  commands: {X: ctr0, Y: ctr1, Z: freqout, theta: ctr2}
-  encoders: {theta: ctr3}
+  commands: {X: ctr0, Y: ctr1, Z: ctr2, theta: ctr3}   # the four pulse trains on the counters
+  # theta's E3 as hardware-timed digital input: A on port0/line1, B on line2, sampled at
+  # 100 kHz on the AI timebase from the AI start trigger, X4-decoded on the host (0.018 deg).
+  # A lab with a second device reads it on a counter there instead: {theta: Dev2/ctr0}
+  encoders: {theta: port0/line1:2}
   brake: port0/line0
   trigger_port: /dev/ttyACM0   # Teensy PIV trigger (section 4.4)
 

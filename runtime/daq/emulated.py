@@ -55,7 +55,9 @@ from ..sim.loop import HYDRO_IDS, HYDRO_STATES, hydro_init, hydro_step, kinemati
 from ..sim.plant import (DRIVE_FILTER_S, X_ACC, X_POS, X_VEL, drive_input, drive_transport,
                          noise_block, plant_params, sensor_load, sensor_volts, servo_step)
 from .hardware import (HardwareError, HardwareTimeout, RigFault, RigIO, TriggerError,
-                       coerce_counter_hz, position_of)
+                       coerce_counter_hz, encoder_sample_rate, position_of)
+from .quadrature import QuadratureDecoder, quadrature_port
+from .wiring import encoder_lines
 
 THETA, Z = 3, 2
 SPIN_S = 0.0002        # the last 0.2 ms before a sample is due are spun, not slept
@@ -435,6 +437,43 @@ class EmulatedEncoder:
         return float(math.floor(x / self.step + 0.5)) + e.encoder_offset[self.axis]
 
 
+class EmulatedQuadrature:
+    """An encoder on two port lines: the A/B levels the plant's angle puts on them at the DI
+    rate since the last read (the angle interpolated linearly between reads; counts beyond
+    one a sample -- an ``encoder_jump``'s spurious edges -- at one a sample, the rest in the
+    next reads), decoded like the NI's (:class:`.quadrature.QuadratureDecoder`)."""
+
+    def __init__(self, emu: EmulatedRig, axis: int, counts_per_rev: float,
+                 lines: tuple[int, int, int], rate: float):
+        self.emu = emu
+        self.axis = axis
+        self.angle = EmulatedEncoder(emu, axis, counts_per_rev)
+        self.per_step = rate * emu.dt               # DI samples per plant step
+        self.a, self.b = lines[1], lines[2]
+        self.decoder = QuadratureDecoder(self.a, self.b, f"{AXES[axis]} encoder (emulated)")
+        self.level: Optional[int] = None            # the count on the lines
+        self.j = 0
+
+    def read(self) -> float:
+        e = self.emu
+        target = int(self.angle.read())
+        if self.level is None:
+            self.level, self.j = target, e.j
+            return float(self.decoder.feed(quadrature_port(np.array([target]), self.a, self.b)))
+        n = min(int(round((e.j - self.j) * self.per_step)), int(self.per_step * 1000))
+        self.j = e.j
+        if n <= 0:
+            return float(self.decoder.count)
+        delta = target - self.level
+        k = np.arange(1, n + 1)
+        if abs(delta) <= n:
+            path = self.level + np.floor(delta * k / n + 0.5).astype(np.int64)
+        else:
+            path = self.level + np.sign(delta) * k
+        self.level = int(path[-1])
+        return float(self.decoder.feed(quadrature_port(path, self.a, self.b)))
+
+
 class EmulatedBrake:
     def __init__(self, emu: EmulatedRig):
         self.emu = emu
@@ -481,8 +520,15 @@ class EmulatedTrigger:
 def open_emulated(rig: Rig, calib: np.ndarray, *, seed: int = 0,
                   faults: Optional[dict] = None) -> RigIO:
     emu = EmulatedRig(rig, calib, seed=seed, faults=faults)
-    encoders = {i: EmulatedEncoder(emu, i, rig.axes[a].encoder.counts_per_rev)
-                for i, a in enumerate(AXES) if a in rig.wiring.encoders and rig.axes[a].encoder}
+    encoders = {}
+    for i, a in enumerate(AXES):
+        enc = rig.axes[a].encoder
+        if a not in rig.wiring.encoders or enc is None:
+            continue
+        lines = encoder_lines(rig.wiring.encoders[a])
+        encoders[i] = (EmulatedEncoder(emu, i, enc.counts_per_rev) if lines is None else
+                       EmulatedQuadrature(emu, i, enc.counts_per_rev, lines, encoder_sample_rate(
+                           enc.counts_per_rev, rig.axes[a].max_speed, rig.ft_sensor.rate)))
 
     def make_trigger(port, pulse):
         if port:

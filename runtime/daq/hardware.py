@@ -165,6 +165,20 @@ def command_resolution(cmap_row: np.ndarray, timebase: float = COUNTER_TIMEBASE)
     return float(resolution.position_step(cmap_row, p1, timebase))
 
 
+# --- an encoder read as hardware-timed digital input (decoded in .quadrature) ----------------
+
+ENCODER_SAMPLE_MARGIN = 5        # DI samples per encoder edge at the axis's max speed, at least
+
+
+def encoder_sample_rate(counts_per_rev: float, max_speed: float, ai_rate: float) -> float:
+    """DI sample rate [Hz] for an X4 encoder read as a port: a whole multiple of the AI rate
+    (the two share the 100 MHz timebase and the AI start trigger, so DI sample ``k * i`` is
+    AI sample ``i``), at least :data:`ENCODER_SAMPLE_MARGIN` samples per edge at ``max_speed``
+    [rad/s]; theta's 20,000 counts/rev at 360 deg/s is 20,000 edges/s -> 100 kHz at 4 kHz AI."""
+    edges = counts_per_rev * max_speed / (2.0 * math.pi)
+    return max(1, math.ceil(ENCODER_SAMPLE_MARGIN * edges / ai_rate)) * ai_rate
+
+
 @dataclass
 class EncoderScale:
     """Counts -> angle [rad] of an encoder on the axis output (US Digital E3 on theta)."""

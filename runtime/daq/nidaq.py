@@ -10,7 +10,9 @@ Tasks (``Dev1`` and the resources from the rig file's wiring):
 - Axis commands: one CO pulse-frequency task per axis
   (``add_co_pulse_chan_freq``, idle low, 50 % duty) with implicit continuous
   timing, retuned each step with ``write_ctr_freq_scalar``.
-- theta encoder: a CI angular-encoder task (X4, ticks, on-demand reads).
+- theta encoder: two lines of port0 sampled on the AI timebase and X4-decoded on
+  the host (:class:`NiQuadrature`, the shipped wiring), or a CI angular-encoder
+  task (X4, ticks, on-demand reads) on a counter, of this or a second device.
 - Z brake: a DO line task.
 - A DAQmx hardware watchdog: if the host stops kicking it (the process died
   or hangs) the counters go low and the brake line de-energises (brake on).
@@ -29,7 +31,8 @@ import numpy as np
 from ...errors import InputError
 from ...rig import AXES, Rig
 from .hardware import (COUNTER_TIMEBASE, DUTY_CYCLE, BrakeLogic, HardwareError, HardwareTimeout,
-                       RigIO, TriggerError, coerce_counter_hz)
+                       RigIO, TriggerError, coerce_counter_hz, encoder_sample_rate)
+from .wiring import encoder_lines
 
 NOT_INSTALLED = ("NI-DAQmx is not installed ({why}); to run without the rig use "
                  "--device emulated (the emulated rig in real time) or --backend sim")
@@ -195,7 +198,7 @@ class NiEncoder:
         from nidaqmx.stream_readers import CounterReader
 
         self._daq = nidaqmx
-        self.channel = f"{device}/{resource}"
+        self.channel = resource if "/" in resource else f"{device}/{resource}"   # Dev2/ctr0
         self.task = nidaqmx.Task(f"cps-enc-{axis}")
         # counts_per_rev counts every edge of both channels (X4): pulses per rev = counts / 4
         self.task.ci_channels.add_ci_ang_encoder_chan(
@@ -209,6 +212,46 @@ class NiEncoder:
             return float(self.reader.read_one_sample_double(timeout=WRITE_TIMEOUT))
         except self._daq.errors.DaqError as exc:
             raise _wrap(exc, f"reading the encoder on {self.channel}") from None
+
+    def close(self) -> None:
+        self.task.close()
+
+
+class NiQuadrature:
+    """An encoder's A/B on two lines of port0, sampled by the DI timing engine at ``rate``
+    (a whole multiple of the AI rate, from the AI start trigger, so DI sample ``k * i`` is AI
+    sample ``i``) and X4-decoded on the host (:class:`.quadrature.QuadratureDecoder`).  Port
+    reads keep each line at its own bit.  :meth:`read` decodes every sample acquired so far."""
+
+    def __init__(self, nidaqmx, device: str, lines: tuple[int, int, int], rate: float, axis: str):
+        from nidaqmx.constants import AcquisitionType, LineGrouping
+        from nidaqmx.stream_readers import DigitalSingleChannelReader
+
+        from .quadrature import QuadratureDecoder
+
+        self._daq = nidaqmx
+        port, a, b = lines
+        self.channel = f"{device}/port{port}/line{a}:{b}"
+        self.rate = float(rate)
+        self.decoder = QuadratureDecoder(a, b, f"{axis} encoder on {self.channel}")
+        self.task = nidaqmx.Task(f"cps-enc-{axis}")
+        self.task.di_channels.add_di_chan(self.channel, line_grouping=LineGrouping.CHAN_FOR_ALL_LINES)
+        self.task.timing.cfg_samp_clk_timing(self.rate, sample_mode=AcquisitionType.CONTINUOUS,
+                                             samps_per_chan=int(self.rate * BUFFER_SECONDS))
+        self.task.triggers.start_trigger.cfg_dig_edge_start_trig(f"/{device}/ai/StartTrigger")
+        self.reader = DigitalSingleChannelReader(self.task.in_stream)
+        self.buf = np.zeros(int(self.rate * BUFFER_SECONDS), dtype=np.uint32)
+        self.task.start()                  # armed: samples from the first AI start on
+
+    def read(self) -> float:
+        try:
+            n = min(int(self.task.in_stream.avail_samp_per_chan), len(self.buf))
+            if n:
+                self.reader.read_many_sample_port_uint32(self.buf[:n], number_of_samples_per_channel=n,
+                                                         timeout=WRITE_TIMEOUT)
+        except self._daq.errors.DaqError as exc:
+            raise _wrap(exc, f"reading the encoder on {self.channel}") from None
+        return float(self.decoder.feed(self.buf[:n]))
 
     def close(self) -> None:
         self.task.close()
@@ -289,6 +332,17 @@ def open_ni(rig: Rig, device: str, *, watchdog: bool = True) -> RigIO:
     if product != w.product:
         raise InputError(f"{device} is a {product}, but the rig file's wiring.product says "
                          f"{w.product}", key="wiring.product")
+    for axis, res in w.encoders.items():
+        other = res.rsplit("/", 1)[0] if "/" in res and encoder_lines(res) is None else None
+        if other is not None and other != device:
+            try:
+                second = Device(other).product_type
+            except nidaqmx.errors.DaqError as exc:
+                raise InputError(f"NI device {other!r} (the {axis} encoder's) not found: "
+                                 f"{' '.join(str(exc).split())}", key=f"wiring.encoders.{axis}") from None
+            if second != w.product:
+                raise InputError(f"{other} is a {second}; the wiring check counted the {axis} "
+                                 f"encoder's counter as on a {w.product}", key=f"wiring.encoders.{axis}")
     opened: list = []
     try:
         brake_engaged = BrakeLogic().level(True)
@@ -301,8 +355,13 @@ def open_ni(rig: Rig, device: str, *, watchdog: bool = True) -> RigIO:
         encoders = {}
         for i, a in enumerate(AXES):
             if a in w.encoders and rig.axes[a].encoder is not None:
-                encoders[i] = NiEncoder(nidaqmx, device, w.encoders[a],
-                                        rig.axes[a].encoder.counts_per_rev, a)
+                enc, lines = rig.axes[a].encoder, encoder_lines(w.encoders[a])
+                if lines is not None:
+                    rate = encoder_sample_rate(enc.counts_per_rev, rig.axes[a].max_speed,
+                                               rig.ft_sensor.rate)
+                    encoders[i] = NiQuadrature(nidaqmx, device, lines, rate, a)
+                else:
+                    encoders[i] = NiEncoder(nidaqmx, device, w.encoders[a], enc.counts_per_rev, a)
                 opened.append(encoders[i])
         wd, watchdog_mode = (open_watchdog(nidaqmx, device, rig, brake_engaged) if watchdog
                              else (None, WATCHDOG_NONE))

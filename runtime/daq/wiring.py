@@ -13,6 +13,12 @@ never, for the ClearPath ranges of 1-10 kHz: on the NI device that is an error
 (DAQmx would refuse or coerce the frequency and the axis would jump); the
 emulated rig reports it as a warning and models the output as a counter, so
 the rest of the real-time path can still be exercised.
+
+An encoder is on a counter (``ctr3``, or ``Dev2/ctr0`` on a second device,
+counted against that device's counters) or on two lines of the hardware-timed
+port (``port0/line1:2``, A then B: sampled on the AI timebase at
+:func:`.hardware.encoder_sample_rate` and decoded on the host), which leaves all
+four counters of one PCIe-6363 to the four pulse trains.
 """
 
 from __future__ import annotations
@@ -24,7 +30,7 @@ import numpy as np
 
 from ...errors import InputError, InputErrors, Location
 from ...rig import AXES, Rig
-from .hardware import command_resolution, freqout_frequencies
+from .hardware import command_resolution, encoder_sample_rate, freqout_frequencies
 
 
 @dataclass(frozen=True)
@@ -37,6 +43,8 @@ class Product:
     counters: int
     freqout: bool
     ports: dict[int, int]        # port -> lines
+    timed_port: int = 0          # the hardware-timed DI/DO port
+    di_max_rate: float = 10e6    # S/s on the timed port
 
 
 _X6363 = dict(ai_channels=32, ai_differential=tuple(range(0, 8)) + tuple(range(16, 24)),
@@ -54,8 +62,45 @@ class WiringReport:
 
 
 def _counter_index(res: str) -> int | None:
-    m = re.fullmatch(r"ctr(\d+)", res)
+    m = re.fullmatch(r"(?:[A-Za-z][\w-]*/)?ctr(\d+)", res)
     return int(m.group(1)) if m else None
+
+
+def counter_device(res: str, device: str) -> str:
+    """The device a counter resource is on: ``Dev2/ctr0`` on Dev2, ``ctr0`` on ``device``."""
+    return res.rsplit("/", 1)[0] if "/" in res else device
+
+
+def encoder_lines(res: str) -> tuple[int, int, int] | None:
+    """(port, A line, B line) of an encoder read as digital input, ``port0/line1:2``."""
+    m = re.fullmatch(r"port(\d+)/line(\d+):(\d+)", res)
+    return (int(m.group(1)), int(m.group(2)), int(m.group(3))) if m else None
+
+
+def _check_di_encoder(rig: Rig, prod: Product, axis: str, lines, error) -> None:
+    """An encoder on the timed port: two adjacent lines, clear of the brake, sampled fast
+    enough (:func:`.hardware.encoder_sample_rate`) for the device."""
+    port, a, b = lines
+    key = f"wiring.encoders.{axis}"
+    if port != prod.timed_port:
+        error(key, f"{axis} encoder on port{port}: a {prod.name} samples digital inputs on a "
+                   f"clock only on port{prod.timed_port}")
+        return
+    if b != a + 1 or b >= prod.ports[port]:
+        error(key, f"{axis} encoder on port{port}/line{a}:{b}: A and B are two adjacent lines "
+                   f"of port{port} (line0-{prod.ports[port] - 1})")
+        return
+    m = re.fullmatch(r"port(\d+)/line(\d+)", rig.wiring.brake or "")
+    if m and int(m.group(1)) == port and int(m.group(2)) in (a, b):
+        error(key, f"{axis} encoder on port{port}/line{a}:{b} shares line{m.group(2)} with the brake")
+    ax = rig.axes[axis]
+    if ax.encoder is None:
+        return
+    rate = encoder_sample_rate(ax.encoder.counts_per_rev, ax.max_speed, rig.ft_sensor.rate)
+    if rate > prod.di_max_rate:
+        error(key, f"{axis} encoder: {rate / 1e3:g} kHz of digital input needed (5 samples an "
+                   f"edge at {axis}'s max speed); a {prod.name} samples port{port} at most at "
+                   f"{prod.di_max_rate / 1e6:g} MHz")
 
 
 def check_wiring(rig: Rig, *, emulated: bool = False) -> WiringReport:
@@ -108,8 +153,14 @@ def check_wiring(rig: Rig, *, emulated: bool = False) -> WiringReport:
         if axis not in AXES:
             error(f"wiring.encoders.{axis}", f"wiring.encoders names an unknown axis {axis!r}")
             continue
+        lines = encoder_lines(res)
+        if lines is not None:
+            _check_di_encoder(rig, prod, axis, lines, error)
+            continue
         if _counter_index(res) is None:
-            error(f"wiring.encoders.{axis}", f"{axis} encoder on {res!r}: an encoder needs a counter (ctrN)")
+            error(f"wiring.encoders.{axis}", f"{axis} encoder on {res!r}: an encoder needs a "
+                                             f"counter (ctrN, or DevN/ctrN on a second device) or "
+                                             f"two lines of port{prod.timed_port} (port0/line1:2)")
         users.setdefault(res, []).append(f"{axis} encoder")
     for axis in AXES:
         if rig.axes[axis].encoder is not None and axis not in w.encoders:
@@ -118,16 +169,26 @@ def check_wiring(rig: Rig, *, emulated: bool = False) -> WiringReport:
     for res, who in users.items():
         if len(who) > 1:
             error("wiring.commands", f"{res} is wired to {len(who)} signals: {', '.join(who)}")
-    counter_users = [(res, who) for res, who in users.items() if _counter_index(res) is not None]
-    needed = sum(len(who) for _, who in counter_users)
-    listing = ", ".join(f"{' / '.join(who)} {res}" for res, who in sorted(counter_users))
-    if needed > prod.counters:
-        error("wiring.commands", f"wiring needs {needed} counters but a {prod.name} has "
-                                 f"{prod.counters} (ctr0-ctr{prod.counters - 1}): {listing}")
-    for res, who in counter_users:
-        if _counter_index(res) >= prod.counters and needed <= prod.counters:
-            error("wiring.commands", f"{' / '.join(who)} on {res}: a {prod.name} has "
-                                     f"ctr0-ctr{prod.counters - 1}")
+    # counters, per device (a second device is taken to be the same product; open_ni checks)
+    by_device: dict[str, list] = {}
+    for res, who in users.items():
+        if _counter_index(res) is not None:
+            by_device.setdefault(counter_device(res, w.device), []).append((res, who))
+    for dev, counter_users in by_device.items():
+        needed = sum(len(who) for _, who in counter_users)
+        listing = ", ".join(f"{' / '.join(who)} {res}" for res, who in sorted(counter_users))
+        on = "" if dev == w.device else f" on {dev}"
+        if needed > prod.counters:
+            error("wiring.commands", f"wiring needs {needed} counters{on} but a {prod.name} has "
+                                     f"{prod.counters} (ctr0-ctr{prod.counters - 1}): {listing}")
+        for res, who in counter_users:
+            if _counter_index(res) >= prod.counters and needed <= prod.counters:
+                error("wiring.commands", f"{' / '.join(who)} on {res}: a {prod.name} has "
+                                         f"ctr0-ctr{prod.counters - 1}")
+    for axis, res in w.commands.items():
+        if "/" in res and _counter_index(res) is not None:
+            error(f"wiring.commands.{axis}", f"{axis} command on {res}: the pulse trains are on "
+                                             f"{w.device}, whose AI clock paces the loop")
     for res, who in users.items():
         if _counter_index(res) is None and res != "freqout":
             error("wiring.commands", f"{' / '.join(who)} on {res!r}: a pulse train needs a counter "
@@ -171,6 +232,14 @@ def check_wiring(rig: Rig, *, emulated: bool = False) -> WiringReport:
         unit, scale = ("deg", 180 / np.pi) if ax.rotary else ("mm", 1e3)
         rep.notes.append(f"{axis}: one counter step = {step * scale:.3g} {unit} at "
                          f"{ax.command.frequency[1] / 1e3:g} kHz")
+    for axis, res in w.encoders.items():
+        enc = rig.axes[axis].encoder if axis in AXES else None
+        if enc is not None and encoder_lines(res) is not None:
+            rate = encoder_sample_rate(enc.counts_per_rev, rig.axes[axis].max_speed,
+                                       rig.ft_sensor.rate)
+            rep.notes.append(f"{axis} encoder on {res}: {rate / 1e3:g} kHz digital input "
+                             f"({rate / rig.ft_sensor.rate:g} samples per AI sample), "
+                             f"{360 / enc.counts_per_rev:.3g} deg a count")
     return rep
 
 
