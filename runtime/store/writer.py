@@ -5,8 +5,6 @@ writer's ``strategy`` (:mod:`.fast`)."""
 
 from __future__ import annotations
 
-import errno
-import json
 import os
 import shutil
 import time
@@ -20,26 +18,16 @@ from h5py import h5f, h5o
 from . import atomic
 from .errors import ResultsError, ResultsNotFoundError, one_line
 from .fast import Durable, Fast
-from .format import (FORMAT, FORMAT_VERSION, REQUIRED_ROOT_ATTRS, STATUSES, TrialSummary,
-                     id_key, norm_id, parts_dir)
-from .h5io import (atomic_h5, attr_for_group, compression_spec, json_list, put_attrs, to_json,
-                   write_root_attrs)
-from .runstate import RunState, inspect_run, part_row
+from .format import STATUSES, TrialSummary, id_key, norm_id, parts_dir
+from .h5io import atomic_h5, compression_spec, put_attrs, to_json, write_root_attrs
+from .listing import write_listing
 from .part import PlacedPart, TrialPart, build_part, fill_part, now, part_attrs, raw_bytes
 from .reader import open_h5, read_error
-from .listing import write_listing
 from .record import TrialRecord, listing_row, prepare
+from .root import new_root, resumed_root
+from .runstate import RunState, inspect_run, part_row
 
 Strategy = Durable | Fast
-
-
-def _cps_version() -> str:
-    try:
-        from importlib.metadata import version
-
-        return version("cps")
-    except Exception:  # pragma: no cover - not installed
-        return "0+unknown"
 
 
 class RunWriter:
@@ -110,39 +98,7 @@ class RunWriter:
         """Start a new run file (zero trials). Refuses to overwrite (FileExistsError)."""
         path = Path(path)
         comp = compression_spec(compression, None if compression == "lzf" else compression_opts, shuffle)
-        missing = [k for k in REQUIRED_ROOT_ATTRS if k not in root_attrs]
-        if missing:
-            raise ValueError(f"{path}: root attrs missing {missing} (required: {', '.join(REQUIRED_ROOT_ATTRS)})")
-        for k, v in (("format", FORMAT), ("format_version", FORMAT_VERSION)):
-            if k in root_attrs and root_attrs[k] != v:
-                raise ValueError(f"{path}: root attr {k!r} is set by the store ({v!r}), got {root_attrs[k]!r}")
-        tl = root_attrs["trial_list"]
-        if isinstance(tl, str):
-            try:
-                json.loads(tl)
-            except ValueError as e:
-                raise ValueError(f"{path}: root attr 'trial_list' is not valid JSON: {e}") from None
-        if os.path.lexists(path):
-            raise FileExistsError(errno.EEXIST, "results file already exists; use RunWriter.resume", str(path))
-        parts = parts_dir(path)
-        if os.path.lexists(parts):
-            raise FileExistsError(
-                errno.EEXIST,
-                f"parts folder exists without {path.name} (left from another run?); move it away",
-                str(parts),
-            )
-        attrs: dict[str, Any] = {
-            "format": FORMAT,
-            "format_version": FORMAT_VERSION,
-            "cps_version": _cps_version(),
-            "created": now(),
-        }
-        attrs.update({k: v for k, v in root_attrs.items() if k not in ("format", "format_version")})
-        attrs["compression"] = to_json(comp)
-        try:
-            attrs = {k: attr_for_group(v) for k, v in attrs.items()}
-        except (TypeError, ValueError) as e:
-            raise ValueError(f"{path}: root attrs are not JSON-serialisable: {e}") from None
+        attrs = new_root(path, root_attrs, comp)
         atomic.remove_stale_temps(path.parent, base=path.name)
         w = cls(path, attrs, comp, {}, cls._strategy(durable))
         w._write_index(exclusive=True)
@@ -164,18 +120,7 @@ class RunWriter:
         state = state or inspect_run(path)
         if state.broken and not drop_broken:
             raise next(iter(state.broken.values()))
-        root = dict(state.root)
-        try:
-            comp = json.loads(root.get("compression", ""))
-            comp = compression_spec(comp["compression"], comp.get("compression_opts"), comp.get("shuffle", True))
-        except (ValueError, KeyError, TypeError):
-            comp = compression_spec("gzip", 4, True)
-        root["resumed"] = to_json([*json_list(root.get("resumed")), now()])
-        stopped = root.pop("stopped", None)  # the stop this resume answers: kept in "stops"
-        if stopped is not None:
-            with suppress(TypeError, ValueError):
-                stopped = json.loads(stopped)
-            root["stops"] = to_json([*json_list(root.get("stops")), stopped])
+        root, comp = resumed_root(state.root)
 
         w = cls(path, root, comp, {}, cls._strategy(durable))
         w._lock()
