@@ -31,9 +31,11 @@ an external-link prefix (its default link-access list is ``None``);
 ``open_results`` therefore checks that each trial link resolved to the
 expected part file, which catches a stray ``HDF5_EXT_PREFIX`` redirecting it.
 
-Modules: :mod:`.format` (the file, declared), :mod:`.atomic`, :mod:`.h5io`,
-:mod:`.record`, :mod:`.part`, :mod:`.reader`, :mod:`.runstate`, :mod:`.writer`,
-:mod:`.fast`.  The names below are loaded on first use (``import h5py`` is not paid by
+Modules: :mod:`.format` (the file, declared), :mod:`.atomic` (whole files),
+:mod:`.h5io` (values, datasets), :mod:`.record` (a trial as handed over), :mod:`.part`
+(a trial's part file), :mod:`.root` (root attrs), :mod:`.listing` (``/summary``),
+:mod:`.reader`, :mod:`.runstate` (a run as resume finds it), :mod:`.writer`, :mod:`.fast`
+(the placing strategies).  The names below are loaded on first use (``import h5py`` is not paid by
 a command that only needs :mod:`.atomic` or :mod:`.format`).
 """
 
