@@ -634,6 +634,44 @@ def verify(results: Path = typer.Argument(..., help="results file (.h5)")):
     print(verify_command(results))
 
 
+rig_app = typer.Typer(no_args_is_help=True, help="Bring-up checks of the rig itself.")
+app.add_typer(rig_app, name="rig")
+
+
+@rig_app.command("check")
+@handles_errors
+def rig_check_cmd(rig_file: Path = typer.Argument(..., help="rig file (recipes/rigs/*.yaml)"),
+                  device: str = typer.Option("", "--device",
+                                             help="NI device name (default: wiring.device) or emulated"),
+                  folder: Path = typer.Option(Path("results"), "--dir",
+                                              help="where the result file goes (beside the results)"),
+                  trigger_port: Optional[str] = typer.Option(None, "--trigger-port",
+                                                             help="the Teensy's serial port "
+                                                                  "(default: wiring.trigger_port; "
+                                                                  "the emulated Teensy on --device emulated)")):
+    """The README's first run on the rig as a command: device, wiring, F/T bias and noise, each
+    axis a small move and return, the brake, the Teensy PING; pass/fail with the figure per
+    step, a result file in --dir, exit 3 if a step failed."""
+    from .loading import load_rig
+    from .runtime.daq.rigcheck import rig_check, write_result
+
+    rig, _ = load_rig(rig_file)
+
+    def confirm(question: str):
+        if not sys.stdin.isatty():
+            return None
+        return typer.confirm(question.rstrip(" [y/n]"), default=False)
+
+    steps = rig_check(rig, rig_file.parent, device, trigger_port=trigger_port, confirm=confirm,
+                      report=lambda line: print(line, flush=True), control_dir=folder)
+    path = write_result(steps, folder, rig, device or rig.wiring.device)
+    failed = [s.name for s in steps if not s.ok]
+    print(f"rig check: {len(steps) - len(failed)} of {len(steps)} steps passed; result in {path}")
+    if failed:
+        _err(f"rig check failed: {', '.join(failed)}")
+        raise typer.Exit(EXIT_STOPPED)
+
+
 def main() -> None:  # console-script entry point (``python -m cpsrecipe.cli``; cps: entry.py)
     from .runtime.process import configure
 
