@@ -6,7 +6,7 @@
   written; every trial saved before reads back intact (``cps verify``), and
   ``--resume`` with room finishes the run.  (HDF5 itself does not survive a failed
   write -- its close() segfaulted -- so trials are built in memory and written with
-  plain writes; see ``runtime/store.py``.)
+  plain writes; see ``runtime/store/``.)
 - Disk full at consolidation (``finalize``): refused before writing (exit 3); the
   run stays whole in its linked form.
 - A read-only results folder: ``-o`` into it is refused with exit 2 naming the file;

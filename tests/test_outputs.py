@@ -228,7 +228,7 @@ def test_verify_a_trial_list_nested_100k_deep(results):
 
 @pytest.mark.parametrize("umask, expected", [(0o022, 0o644), (0o077, 0o600)])
 def test_results_files_respect_the_umask(tmp_path, umask, expected):
-    """The results file (runtime/store.py creates its temporaries 0666 less the umask) while
+    """The results file (runtime/store/atomic.py creates its temporaries 0666 less the umask) while
     a run is going (the index and its part files) and once consolidated."""
     from cpsrecipe.runtime.store import RunWriter, parts_dir
 
