@@ -47,6 +47,7 @@ LOAD_CHANNELS = ("Fx", "Fy", "Fz", "Mx", "My", "Mz")
 LOAD_UNITS = ("N", "N", "N", "N m", "N m", "N m")
 MARKER = "trials.csv"      # a folder cps export wrote holds this, with the line below
 MARKER_LINE = "# cps export"
+ROWS_AT_ONCE = 5000        # CSV rows formatted at a time (their text, not a trial's, in memory)
 
 
 @dataclass
@@ -249,7 +250,9 @@ def write_csv(folder: Path, root: dict[str, Any], trials: Iterator[TrialExport],
         with open(folder / f"{t.id}.csv", "w", newline="", encoding="utf-8") as fh:
             w = csv.writer(fh, lineterminator="\n")
             w.writerow([_header(s, t.units[s]) for s in series])
-            w.writerows(zip(*_columns([np.asarray(t.series[s]) for s in series])))
+            arrays = [np.asarray(t.series[s]) for s in series]
+            for start in range(0, len(t.series["time"]), ROWS_AT_ONCE):  # bounded memory
+                w.writerows(zip(*_columns([a[start:start + ROWS_AT_ONCE] for a in arrays])))
         if t.events:
             with open(folder / f"{t.id}-events.csv", "w", newline="", encoding="utf-8") as fh:
                 w = csv.writer(fh, lineterminator="\n")
