@@ -199,9 +199,16 @@ def bench_compile_output(tmp: Path, base_trials: int = 5_000) -> dict:
                 "sys.argv[0] = 'cps'; from cpsrecipe.entry import main; main()"]
 
     def one(cmd: list[str], recipe: str, out: str, *extra: str) -> dict:
+        import resource
+
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         wall, rss, _ = timed([*cmd, "compile", recipe, "-o", out, "--force", *extra], cwd=tmp)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        cpu = (after.ru_utime + after.ru_stime) - (before.ru_utime + before.ru_stime)
         n = 100_000 if recipe == "grid.yaml" else base_trials
-        return {"trials": n, "seconds": wall, "trials_per_s": n / wall, "peak_rss_mb": rss / 1024,
+        return {"trials": n, "seconds": wall, "trials_per_s": n / wall, "cpu_seconds": cpu,
+                "trials_per_cpu_s": n / cpu if cpu else None, "load_before": os.getloadavg()[0],
+                "peak_rss_mb": rss / 1024,
                 "file_mb": (tmp / out).stat().st_size / 1e6,
                 "lines": sum(1 for _ in open(tmp / out, "rb"))}
 
@@ -214,10 +221,11 @@ def bench_compile_output(tmp: Path, base_trials: int = 5_000) -> dict:
     check = ("import sys, yaml; from cpsrecipe.loading import compile_file; "
              "from cpsrecipe.trialfile import from_data; _, tl = compile_file('grid-small.yaml'); "
              "L = getattr(yaml, 'CSafeLoader', yaml.SafeLoader); "
-             "ok = [from_data(yaml.load(open(f), Loader=L)).model_dump_json() == tl.model_dump_json() "
-             "for f in sys.argv[1:]]; print(all(ok))")
-    _, _, out = timed([PY, "-P", "-c", check, "small-v2.trials.yaml", "small-v1.trials.yaml"],
-                      cwd=tmp)
+             "same = lambda x: x.model_copy(update={'recipe_file': '', 'overrides': []}).model_dump_json(); "
+             "ok = [same(from_data(yaml.load(open(f), Loader=L))) == same(tl) for f in sys.argv[1:]]; "
+             "print(all(ok))")
+    _, _, out = timed([PY, "-P", "-c", check, "small-v2.trials.yaml", "small-v1.trials.yaml",
+                       "small-base.trials.yaml"], cwd=tmp)
     result["read_back_equal"] = out.stdout.strip() == "True"
     return result
 
@@ -445,7 +453,8 @@ def report(results: dict) -> None:
             f"{c['sine_ramp_cycles']['peak_rss_mb']:.0f} MB" if "sine_ramp_cycles" in c else ""))
     line("compile -o", "compile_output", lambda c: (
          f"{c['format2_100k']['trials']:,} trials in {c['format2_100k']['seconds']:.2f} s = "
-         f"{c['format2_100k']['trials_per_s']:,.0f} trials/s, {c['format2_100k']['file_mb']:.0f} MB, "
+         f"{c['format2_100k']['trials_per_s']:,.0f} trials/s ({c['format2_100k']['cpu_seconds']:.1f} "
+         f"CPU s), {c['format2_100k']['file_mb']:.0f} MB, "
          f"peak {c['format2_100k']['peak_rss_mb']:.0f} MB (target >= 20,000 trials/s); "
          f"{c['base_small']['trials']:,} trials: format 2 {c['format2_small']['trials_per_s']:,.0f}, "
          f"format 1 {c['format1_small']['trials_per_s']:,.0f}, commit {c['base_commit']} "

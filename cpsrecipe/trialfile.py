@@ -299,9 +299,9 @@ def from_data(data: Any, locate: Optional[Callable[[str], Location]] = None,
     version = data.get("format_version", FORMAT_VERSION)
     if version not in READ_VERSIONS or type(version) is not int:
         newer = isinstance(version, int) and not isinstance(version, bool) and version > 2
-        raise InputError(f"format_version {version!r} " + (
+        raise InputError(f"{version!r} " + (
             "is newer than this cps reads (1, 2); upgrade cps" if newer
-            else "is not one this cps reads (1 or 2)"), key="format_version",
+            else "is not a format this cps reads (1 or 2)"), key="format_version",
             location=where("format_version"))
     if version == 2:
         data = expand(data, where)
@@ -357,8 +357,10 @@ def _put(record: dict, path: Any, value: Any, copied: set, bad) -> None:
         walked = f"{walked}.{key}" if walked else key
         child = node.get(key) if isinstance(node, dict) else None
         if not isinstance(child, dict):
-            bad(f"{path!r} names no value of defaults" + (
-                "" if walked == path else f" ({walked!r} is not a mapping there)"))
+            bad(f"{path!r} names no value of defaults (" + (
+                f"they have no {walked!r})" if child is None and key not in node
+                else f"{walked!r} is {_scalar(child) if not isinstance(child, list) else 'a list'}"
+                     " there, not a mapping)"))
         if walked not in copied:
             child = dict(child)
             node[key] = child

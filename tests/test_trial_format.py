@@ -148,7 +148,8 @@ def test_trials_of_another_shape_come_back(compiled):
 @pytest.mark.parametrize("edit, message", [
     (lambda d: d.pop("defaults"), "a format 2 trial list needs `defaults`"),
     (lambda d: d["trials"][1].update({"axes.W.active": None}), "'axes.W.active' names no value"),
-    (lambda d: d["trials"][1].update({"params.f_ratio.x": 1}), "is not a mapping there"),
+    (lambda d: d["trials"][1].update({"params.f_ratio.x": 1}), "is 0.3 there, not a mapping"),
+    (lambda d: d["trials"][1].update({"axes.W.x": 1}), "(they have no 'axes.W')"),
     (lambda d: d["trials"][1].pop("id"), "a trial needs its id"),
     (lambda d: d["trials"].__setitem__(1, ["id"]), "a trial must be a mapping"),
     (lambda d: d.update(format_version=3), "newer than this cps reads"),
