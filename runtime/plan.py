@@ -55,12 +55,6 @@ def no_blend(n: int) -> np.ndarray:
 
 
 JUMP_MARGIN = 4.0   # a measured position may move at most 4 x max_speed * dt in one step
-# MOVE_TO_START's peak speed on X, Y and Z [m/s]: the command is a position, so a host step
-# late by L freezes it and the catch-up jumps it by v L, which the drives' 4 ms smoothing and
-# servo turn into the payload's m a on the sensor (My = m a z: 25 m/s^2 fills the Mini40's
-# 2 N m with 0.8 kg 100 mm below it). Measured on the emulated rig, a 5 ms stall: 1.5 m/s
-# saturates My, 0.5 m/s too, 0.2 m/s peaks at 0.88 N m (44 %). Positioning is not timed.
-POSITIONING_SPEED = 0.2
 
 
 def rig_arrays(rig: Rig) -> tuple[np.ndarray, np.ndarray]:
@@ -166,8 +160,7 @@ def trial_plan(trial: Trial, rig: Rig) -> StepPlan:
 
 def move_plan(rig: Rig, start: np.ndarray, target: np.ndarray) -> StepPlan:
     """MOVE_TO_START: a smoothstep point-to-point move of the axes that are off
-    their start (at most half the rated speed and acceleration, and X, Y, Z at most
-    POSITIONING_SPEED); others hold."""
+    their start (at most half the rated speed and acceleration); others hold."""
     rate = rig.control_rate
     dist = np.abs(target - start)
     durations = [0.0]
@@ -175,9 +168,7 @@ def move_plan(rig: Rig, start: np.ndarray, target: np.ndarray) -> StepPlan:
         if dist[i] > 1e-9:
             ax = rig.axes[name]
             # smoothstep peak speed 1.5 d/T, peak acceleration 6 d/T^2
-            speed = ax.max_speed / 2 if name == "theta" else min(ax.max_speed / 2,
-                                                                 POSITIONING_SPEED)
-            durations.append(max(1.5 * dist[i] / speed,
+            durations.append(max(3.0 * dist[i] / ax.max_speed,
                                  math.sqrt(12.0 * dist[i] / ax.max_acceleration)))
     T = max(durations) + 0.05
     n = int(math.ceil(T * rate)) + 1
