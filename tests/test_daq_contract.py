@@ -11,6 +11,7 @@ enum values, array shapes) and the tests assert what would reach the driver.
 from __future__ import annotations
 
 import shutil
+import time
 from pathlib import Path
 
 import numpy as np
@@ -528,3 +529,27 @@ def test_watchdog_falls_back_to_what_the_device_supports(fake, tmp_path, refuse,
         assert seg.timing["hardware_watchdog"].startswith(mode)   # recorded with the trial
     finally:
         be.close()
+
+
+def test_the_di_encoder_is_drained_between_segments(fake):
+    from cpsrecipe.runtime.daq.nidaq import NiQuadrature
+
+    enc = NiQuadrature(nidaqmx, "Dev1", (0, 1, 2), 100_000.0, "theta")
+    try:
+        enc.read()
+        fake.di_pending = quadrature_lines(np.arange(0, 301))     # nobody reads: the thread does
+        for _ in range(600):
+            if not len(fake.di_pending):
+                break
+            time.sleep(0.01)
+        assert not len(fake.di_pending), "the encoder's DI buffer was not drained"
+        assert enc.decoder.count == 300 and enc.read() == 300.0
+        fake.di_pending = quadrature_lines([300, 302])             # a missed edge, drained ...
+        for _ in range(600):
+            if enc.error is not None:
+                break
+            time.sleep(0.01)
+        with pytest.raises(HardwareError, match="skipped a quadrature state"):
+            enc.read()                                            # ... is the loop's next read's
+    finally:
+        enc.close()

@@ -25,6 +25,9 @@ into a safe stop.
 from __future__ import annotations
 
 import re
+import threading
+import time
+from typing import Optional
 
 import numpy as np
 
@@ -40,6 +43,7 @@ TIMEOUT_CODES = (-200284, -200474, -200560)   # samples not yet available; wait 
 BUFFER_SECONDS = 10.0
 WATCHDOG_TIMEOUT = 0.1
 WRITE_TIMEOUT = 0.01
+DRAIN_PERIOD = 0.05            # s: the DI encoder's buffer drained at least this often
 
 
 def load_nidaqmx():
@@ -221,7 +225,10 @@ class NiQuadrature:
     """An encoder's A/B on two lines of port0, sampled by the DI timing engine at ``rate``
     (a whole multiple of the AI rate, from the AI start trigger, so DI sample ``k * i`` is AI
     sample ``i``) and X4-decoded on the host (:class:`.quadrature.QuadratureDecoder`).  Port
-    reads keep each line at its own bit.  :meth:`read` decodes every sample acquired so far."""
+    reads keep each line at its own bit.  :meth:`read` decodes every sample acquired so far;
+    between segments (no loop reading) a thread drains the buffer every
+    :data:`DRAIN_PERIOD`, so no pause between trials overflows it, and a fault it meets is
+    raised by the next read."""
 
     def __init__(self, nidaqmx, device: str, lines: tuple[int, int, int], rate: float, axis: str):
         from nidaqmx.constants import AcquisitionType, LineGrouping
@@ -242,18 +249,44 @@ class NiQuadrature:
         self.reader = DigitalSingleChannelReader(self.task.in_stream)
         self.buf = np.zeros(int(self.rate * BUFFER_SECONDS), dtype=np.uint32)
         self.task.start()                  # armed: samples from the first AI start on
+        self.lock = threading.Lock()
+        self.last_read = time.perf_counter()
+        self.error: Optional[HardwareError] = None
+        self._closing = threading.Event()
+        self._drainer = threading.Thread(target=self._drain, name=f"cps-enc-{axis}", daemon=True)
+        self._drainer.start()
 
     def read(self) -> float:
-        try:
-            n = min(int(self.task.in_stream.avail_samp_per_chan), len(self.buf))
-            if n:
-                self.reader.read_many_sample_port_uint32(self.buf[:n], number_of_samples_per_channel=n,
-                                                         timeout=WRITE_TIMEOUT)
-        except self._daq.errors.DaqError as exc:
-            raise _wrap(exc, f"reading the encoder on {self.channel}") from None
-        return float(self.decoder.feed(self.buf[:n]))
+        with self.lock:
+            if self.error is not None:
+                raise self.error
+            try:
+                n = min(int(self.task.in_stream.avail_samp_per_chan), len(self.buf))
+                if n:
+                    self.reader.read_many_sample_port_uint32(
+                        self.buf[:n], number_of_samples_per_channel=n, timeout=WRITE_TIMEOUT)
+            except self._daq.errors.DaqError as exc:
+                self.error = _wrap(exc, f"reading the encoder on {self.channel}")
+                raise self.error from None
+            try:
+                count = self.decoder.feed(self.buf[:n])
+            except HardwareError as exc:
+                self.error = exc
+                raise
+            self.last_read = time.perf_counter()
+            return float(count)
+
+    def _drain(self) -> None:
+        while not self._closing.wait(DRAIN_PERIOD):
+            if time.perf_counter() - self.last_read > DRAIN_PERIOD:
+                try:
+                    self.read()
+                except HardwareError:
+                    pass                   # kept in self.error for the loop's next read
 
     def close(self) -> None:
+        self._closing.set()
+        self._drainer.join(timeout=1.0)
         self.task.close()
 
 
