@@ -347,7 +347,7 @@ def test_following_error_on_the_simulator(project):
 def test_counter_write_fails(project):
     rep, be, trials = run(project, PITCH, faults={"counter_drop": {"at": 0.5, "mode": "raise"}})
     rec = first_trial(rep.path)
-    assert_fault(rec, trials[0], S.COUNTER_FAULT, "the theta pulse-frequency write on ctr2 failed")
+    assert_fault(rec, trials[0], S.COUNTER_FAULT, "the theta pulse-frequency write on ctr3 failed")
     assert f"trial {trials[0].id}" in rec["exit_reason"] and "-200010" in rec["exit_reason"]
     assert rec["exit_reason"].startswith("axis command fault: the theta pulse-frequency write")
     assert_kept(rec, 450, 650)
