@@ -207,8 +207,10 @@ def test_set_overrides_a_value(work):
     proc = cps("compile", "ok.yaml", "--set", "flow.U=0.05", "--set", "sweep.repeats=1",
                "-o", "o.json", cwd=work)
     assert proc.returncode == 0, proc.stderr
+    from cpsrecipe.trialfile import from_data  # format 2: flow.U is in defaults
+
     data = json.loads((work / "o.json").read_text())
-    assert {t["flow"]["U"] for t in data["trials"]} == {0.05}
+    assert {t.flow["U"] for t in from_data(data).trials} == {0.05}
 
 
 @pytest.mark.parametrize("item,message", [
