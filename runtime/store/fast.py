@@ -140,7 +140,7 @@ class _Merged:
               write_extra: Callable[[h5py.File], None]) -> bool:
         """Move the file over the run file if it holds exactly ``tids``; else remove it
         and return False."""
-        if self.file is None or self.ids != set(tids):
+        if self.file is None or self.tmp is None or self.ids != set(tids):
             self.discard()
             return False
         try:
@@ -177,7 +177,7 @@ class Fast:
             fresh = set(writer.trial_ids()) == {tid}
             self._merged = _Merged.open(writer.path) if fresh else _Merged.none(writer.path)
         merged = self._merged
-        if merged.failed:
+        if merged.failed or merged.tmp is None or merged.trials is None:
             return
         try:
             if tid in merged.ids:  # a replaced trial: its old group would stay as dead space

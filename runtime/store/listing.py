@@ -36,9 +36,10 @@ _STATUS_CODE = {s: i for i, s in enumerate(STATUSES)}
 def write_listing(f: h5py.File, rows: Sequence[TrialSummary | None], comp: dict) -> bool:
     """``/summary`` of the rows into the new file ``f``; nothing (False) if a row is
     missing (a trial that could not be listed: readers then visit the groups)."""
-    if any(r is None or r.status not in _STATUS_CODE for r in rows):
+    listed = [r for r in rows if r is not None and r.status in _STATUS_CODE]
+    if len(listed) != len(rows):
         return False
-    rows = [r for r in rows if r is not None]
+    rows = listed
     reasons = sorted({r.exit_reason for r in rows})
     index = {r: i for i, r in enumerate(reasons)}
     encoded = [r.encode("utf-8") for r in reasons]
@@ -160,11 +161,12 @@ def read_listing(f: h5py.File, path: Path) -> tuple[list[TrialSummary], str] | N
                 return None  # a part missing or cut short: the groups' check names it
             if mtime >= written:  # replaced since the index was written (a trial rerun)
                 try:
-                    rows[k] = part_row(folder / f"{row.id}.h5", row.id, read_data=False)[1]
+                    reread = part_row(folder / f"{row.id}.h5", row.id, read_data=False)[1]
                 except ResultsError:
                     return None
-                if rows[k] is None:
+                if reread is None:
                     return None
+                rows[k] = reread
     elif types <= {h5l.TYPE_HARD}:
         form = "consolidated"
     else:

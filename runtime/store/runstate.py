@@ -84,7 +84,7 @@ class RunState:
 
 
 def _unlinked_rows(path: str | os.PathLike, linked: Any, read_data: bool) -> dict[str, Checked]:
-    folder, out = parts_dir(path), {}
+    folder, out = parts_dir(path), dict[str, Checked]()
     try:
         names = sorted(os.listdir(folder))
     except OSError:

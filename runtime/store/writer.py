@@ -307,12 +307,11 @@ class RunWriter:
     def __enter__(self) -> "RunWriter":
         return self
 
-    def __exit__(self, exc_type, exc, tb) -> bool:
+    def __exit__(self, exc_type, exc, tb) -> None:
         if exc_type is None:
             self.finalize()
         else:
             self.close()
-        return False
 
     def __del__(self) -> None:  # pragma: no cover - best effort
         with suppress(Exception):
