@@ -137,11 +137,7 @@ def test_the_graph_sees_relative_lazy_and_type_only_imports(tmp_path):
 
 #: packages with a circle known and owned elsewhere, each to be removed with its fix (a
 #: circle anywhere else, or out of such a package, fails)
-KNOWN_CIRCLES = {
-    # the results store's package: reader.summary_of imports runstate.unlinked_parts in a
-    # function, runstate imports the reader (issue 15 item 1, the STORE engineer's)
-    "cpsrecipe.runtime.store.": "reader <-> runstate",
-}
+KNOWN_CIRCLES: dict[str, str] = {}  # (the store's reader <-> runstate: gone, summarize is in listing)
 
 
 def _known(circle: list[str]) -> bool:

@@ -55,8 +55,8 @@ _WHERE = {
     **dict.fromkeys(("TrialRecord", "trial_record"), "record"),
     **dict.fromkeys(("TrialPart", "PlacedPart", "build_part", "place_part",
                      "IN_MEMORY_BYTES"), "part"),
-    **dict.fromkeys(("open_results", "read_root_attrs", "read_trial", "summarize", "verify",
-                     "writer_active"), "reader"),
+    **dict.fromkeys(("open_results", "read_root_attrs", "read_trial", "writer_active"), "reader"),
+    **dict.fromkeys(("summarize", "verify"), "listing"),
     **dict.fromkeys(("RunState", "inspect_run", "unlinked_parts"), "runstate"),
     **dict.fromkeys(("RunWriter",), "writer"),
     **dict.fromkeys(("INDEX_BATCH", "INDEX_SECONDS"), "fast"),
@@ -87,7 +87,7 @@ if TYPE_CHECKING:  # pragma: no cover
                          ROOT_ATTRS, STATUSES, STORE_DTYPE, TRIAL_ATTRS, TrialSummary, parts_dir)
     from .runstate import RunState, inspect_run, unlinked_parts  # noqa: F401
     from .part import IN_MEMORY_BYTES, PlacedPart, TrialPart, build_part, place_part  # noqa: F401
-    from .reader import (open_results, read_root_attrs, read_trial, summarize,  # noqa: F401
-                         verify, writer_active)
+    from .listing import summarize, verify  # noqa: F401
+    from .reader import open_results, read_root_attrs, read_trial, writer_active  # noqa: F401
     from .record import TrialRecord, trial_record  # noqa: F401
     from .writer import RunWriter  # noqa: F401

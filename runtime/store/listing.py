@@ -1,5 +1,6 @@
-"""``/summary``: every trial's listing row in one place (``cps show`` reads it in one go
-instead of visiting 100,000 trial groups).
+"""Listing a run's trials (:func:`summarize`, what ``cps show`` prints) from ``/summary``,
+every trial's listing row in one place, read in one go instead of visiting 100,000 trial
+groups.
 
 A versioned extension of the results file (``summary_version`` 1): columns of equal
 length, one row per trial in trial-list order --
@@ -20,15 +21,19 @@ version, or whose ids are not exactly /trials' is listed from the groups instead
 from __future__ import annotations
 
 import os
+from collections import Counter
 from pathlib import Path
-from typing import Sequence
+from typing import Any, Sequence
 
 import h5py
 import numpy as np
 
 from .errors import ResultsError
 from .format import STATUSES, SUMMARY, SUMMARY_VERSION, TrialSummary, id_key, parts_dir
-from .h5io import create_dataset, decode, put_attrs
+from .h5io import create_dataset, decode, decode_attrs, put_attrs
+from .reader import (_damaged, _listing_by_groups, checked_root, open_results, open_validated,
+                     read_trial, writer_active)
+from .runstate import part_row, unlinked_parts
 
 _STATUS_CODE = {s: i for i, s in enumerate(STATUSES)}
 
@@ -134,8 +139,6 @@ def read_listing(f: h5py.File, path: Path) -> tuple[list[TrialSummary], str] | N
     (then the caller visits the groups: their own checks name what is wrong)."""
     from h5py import h5l
 
-    from .runstate import part_row
-
     try:
         rows = read_table(f)
         if rows is None:
@@ -172,3 +175,52 @@ def read_listing(f: h5py.File, path: Path) -> tuple[list[TrialSummary], str] | N
     else:
         return None
     return rows, form
+
+
+def summarize(path: str | os.PathLike) -> dict[str, Any]:
+    """Provenance and per-trial status without reading any sample data.
+
+    ``{"path", "form": "linked"|"consolidated", "attrs": {root attrs},
+    "trials": [TrialSummary(id, status, exit_reason, repeat, n_samples)],
+    "counts": {status: n}, "unlinked": {id: status}, "writing": bool}``
+    """
+    path = Path(path)
+    with checked_root(path) as f:
+        listed = read_listing(f, path)  # /summary, in one go (files since summary_version 1)
+        if listed is not None:
+            trials, form = listed
+            attrs = decode_attrs(f.attrs)
+    if listed is None:  # older files, or a /summary that does not match: every group
+        f, form = open_validated(path)
+        with f:
+            trials = _listing_by_groups(f, path)
+            try:
+                attrs = decode_attrs(f.attrs)
+            except (OSError, RuntimeError, KeyError, ValueError, TypeError) as e:
+                raise _damaged(path, e) from None
+    unlinked = unlinked_parts(path, {t.id for t in trials}, read_data=False) \
+        if form == "linked" or not trials else {}
+    return {
+        "path": str(path),
+        "form": form,
+        "attrs": attrs,
+        "trials": trials,
+        "counts": dict(Counter(t.status for t in trials)),
+        "unlinked": unlinked,   # id -> status of parts written but not linked yet
+        "writing": writer_active(path),   # a cps run holds the run's lock now
+    }
+
+
+def verify(path: str | os.PathLike) -> dict[str, Any]:
+    """Read every dataset of every trial (checksums); raise one ResultsError listing all problems."""
+    summary = summarize(path)
+    problems = []
+    with open_results(path) as f:
+        for t in summary["trials"]:
+            try:
+                read_trial(f, t.id)
+            except ResultsError as e:
+                problems.append(str(e))
+    if problems:
+        raise ResultsError(f"{path}: {len(problems)} damaged trial(s): " + "; ".join(problems))
+    return summary

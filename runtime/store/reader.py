@@ -1,12 +1,11 @@
-"""Reading a results file: open and validate it (either form), read a trial, summarize
-the run without reading samples, verify every checksum."""
+"""Reading a results file: open and validate it (either form), read a trial, list its
+trials from their groups (:mod:`.listing` lists them from ``/summary``)."""
 
 from __future__ import annotations
 
 import difflib
 import json
 import os
-from collections import Counter
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Iterator
@@ -274,58 +273,6 @@ def _listing_by_groups(f: h5py.File, path: Path) -> list[TrialSummary]:
         except (OSError, KeyError, ValueError, TypeError, RuntimeError) as e:
             raise ResultsError(f"{path}: /trials/{tid} is damaged: {one_line(e)}") from None
     return trials
-
-
-def summarize(path: str | os.PathLike) -> dict[str, Any]:
-    """Provenance and per-trial status without reading any sample data.
-
-    ``{"path", "form": "linked"|"consolidated", "attrs": {root attrs},
-    "trials": [TrialSummary(id, status, exit_reason, repeat, n_samples)],
-    "counts": {status: n}, "unlinked": {id: status}, "writing": bool}``
-    """
-    from .listing import read_listing
-    from .runstate import unlinked_parts
-
-    path = Path(path)
-    with checked_root(path) as f:
-        listed = read_listing(f, path)  # /summary, in one go (files since summary_version 1)
-        if listed is not None:
-            trials, form = listed
-            attrs = decode_attrs(f.attrs)
-    if listed is None:  # older files, or a /summary that does not match: every group
-        f, form = open_validated(path)
-        with f:
-            trials = _listing_by_groups(f, path)
-            try:
-                attrs = decode_attrs(f.attrs)
-            except (OSError, RuntimeError, KeyError, ValueError, TypeError) as e:
-                raise _damaged(path, e) from None
-    unlinked = unlinked_parts(path, {t.id for t in trials}, read_data=False) \
-        if form == "linked" or not trials else {}
-    return {
-        "path": str(path),
-        "form": form,
-        "attrs": attrs,
-        "trials": trials,
-        "counts": dict(Counter(t.status for t in trials)),
-        "unlinked": unlinked,   # id -> status of parts written but not linked yet
-        "writing": writer_active(path),   # a cps run holds the run's lock now
-    }
-
-
-def verify(path: str | os.PathLike) -> dict[str, Any]:
-    """Read every dataset of every trial (checksums); raise one ResultsError listing all problems."""
-    summary = summarize(path)
-    problems = []
-    with open_results(path) as f:
-        for t in summary["trials"]:
-            try:
-                read_trial(f, t.id)
-            except ResultsError as e:
-                problems.append(str(e))
-    if problems:
-        raise ResultsError(f"{path}: {len(problems)} damaged trial(s): " + "; ".join(problems))
-    return summary
 
 
 def writer_active(path: str | os.PathLike) -> bool:
