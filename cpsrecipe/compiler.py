@@ -18,7 +18,7 @@ import numpy as np
 
 from . import command_ranges, envelope, ramps, units
 from . import budget
-from .coupling import payload_coupling
+from .coupling import KERNEL_TERMS, implicit_couplings, payload_coupling
 from .errors import InputError, InputErrors, close_matches
 from .expressions import (CONSTANTS, FUNCTIONS, RESERVED_WORDS, ExpressionError, dimension_of,
                           evaluate, names_in)
@@ -379,6 +379,16 @@ class _Compiler:
         self.positive(cols["stiffness"], f"{path}.stiffness", "stiffness", allow_zero=True)
         cols["extra"] = [self.resolve(term.gain, None, f"{path}.extra[{i}].gain")
                          for i, term in enumerate(spec.extra)]
+        # the payload's own couplings the recipe does not declare, on the axes that move
+        declared = [(*t.signal.split("."), t.factor) for t in spec.extra]
+        moving = {a for a, s in self.recipe.axes.items() if isinstance(s, AxisModes)
+                  and {s.start_mode, *(sw.to for sw in s.switches)} & {"active", "passive"}}
+        cols["implicit"] = implicit_couplings(self.rig, spec.load or DEFAULT_LOAD[axis],
+                                              spec.frame, declared, moving)
+        if len(declared) + len(cols["implicit"]) > KERNEL_TERMS:
+            self.error(f"{path}.extra", f"{len(declared)} terms and {len(cols['implicit'])} of "
+                       f"the payload's own couplings to take off exceed the kernel's "
+                       f"{KERNEL_TERMS} extra terms")
         if spec.filter is not None:
             cols["cutoff"] = self.resolve(spec.filter.cutoff, units.FREQUENCY,
                                           f"{path}.filter.cutoff")
@@ -751,8 +761,12 @@ class _Compiler:
             # the gain is the effective structure's; the sensor carries the payload's own
             own = payload_coupling(self.rig, load, spec.frame, src, signal, t.factor)
             terms.append([ExtraTermPlan.trusted(gain=g, virtual_gain=g - own, signal_axis=src,
-                                                signal=signal, factor=t.factor)
+                                                signal=signal, factor=t.factor, source="recipe")
                           for g in gains.tolist()])
+        for src, factor, own in cols["implicit"]:  # not declared: gain 0, the payload's off
+            terms.append([ExtraTermPlan.trusted(gain=0.0, virtual_gain=-own, signal_axis=src,
+                                                signal="acceleration", factor=factor,
+                                                source="payload")] * n)
         extra = [list(per) for per in zip(*terms)] if terms else [[] for _ in range(n)]
         lo, hi = (c.tolist() for c in cols["limits"])
         return [PassivePlan.trusted(mass=m, virtual_mass=mv, damping=b, stiffness=k, load=load,

@@ -12,8 +12,10 @@ So the kernel adds ``virtual_gain = gain - payload_coupling``, as it integrates
 m_virtual = m - m_physical; without it the realised S was S - m c_x (the rig file's
 0.8 kg, 7 mm aft: 1.96e-2 kg m for passive-pitch-validation's 1.4e-2).
 
-Only acceleration terms have a payload counterpart of the kernel's form; the
-centripetal m c theta'^2 on F_x/F_y is not one (docs/stability.md, section 1).
+A coupling the recipe does not declare is taken off too: the compiler adds it as a
+term of gain 0 (``implicit_couplings``; ``source: payload`` in the trial list).  Only
+acceleration terms have a payload counterpart of the kernel's form; the centripetal
+m c theta'^2 on F_x/F_y is not one (docs/stability.md, section 1).
 """
 
 from __future__ import annotations
@@ -48,6 +50,29 @@ def payload_coupling(rig: Rig, load: str, frame: str, signal_axis: str, signal: 
     kx, ky = table.get((signal_axis, factor), (0.0, 0.0))
     cx, cy, _ = payload.centre_of_mass
     return float(payload.mass) * (kx * float(cx) + ky * float(cy))
+
+
+#: the kernel's extra terms per passive axis (runtime/kernel.py MAX_EXTRA)
+KERNEL_TERMS = 4
+
+
+def implicit_couplings(rig: Rig, load: str, frame: str, declared, moving) -> list[tuple]:
+    """The payload's own couplings a passive axis driven by ``load`` in ``frame`` has that
+    the recipe does not declare (``declared``: (signal axis, signal, factor) of its
+    terms), on the axes that move in the trial (``moving``): (signal axis, factor, the
+    payload's gain) each.  The compiler adds each as an extra term of gain 0, so the
+    kernel takes the payload's own term off as for a declared one: the effective
+    structure the recipe describes has none."""
+    turning = frame == "sensor" and rig.sensor_mount.turns
+    table = PAYLOAD_TERMS.get((load, "sensor" if turning else "lab"), {})
+    out = []
+    for src, factor in table:
+        if src not in moving or (src, "acceleration", factor) in set(declared):
+            continue
+        own = payload_coupling(rig, load, frame, src, "acceleration", factor)
+        if own != 0.0:
+            out.append((src, factor, own))
+    return out
 
 
 def virtual_gain(term, passive, rig: Rig) -> float:

@@ -85,11 +85,14 @@ def coupling_lines(trials: TrialList) -> list[str]:
         for axis, plan in t.axes.items():
             for j, term in enumerate(plan.passive.extra if plan.passive else ()):
                 if term.virtual_gain is not None and term.virtual_gain != term.gain:
-                    key = (axis, j, f"{term.signal_axis}.{term.signal} {term.factor}")
+                    key = (axis, j, f"{term.signal_axis}.{term.signal} {term.factor}",
+                           term.source)
                     gains, virtual = seen.setdefault(key, (set(), set()))
                     gains.add(term.gain)
                     virtual.add(term.virtual_gain)
     span = lambda v: f"{min(v):.4g}" if len(v) == 1 else f"{min(v):.4g}..{max(v):.4g}"  # noqa: E731
-    return [f"{axis} extra[{j}] ({what}): gain {span(g)} from the recipe, {span(v)} in the "
-            "kernel (the payload's own taken off; docs/stability.md)"
-            for (axis, j, what), (g, v) in seen.items()]
+    return [f"{axis} extra[{j}] ({what}): " + (
+        f"gain {span(g)} from the recipe, " if source == "recipe" else
+        f"source payload (implicit, not in the recipe), gain {span(g)}, ") +
+        f"{span(v)} in the kernel (the payload's own taken off; docs/stability.md)"
+        for (axis, j, what, source), (g, v) in seen.items()]

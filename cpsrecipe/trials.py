@@ -95,13 +95,17 @@ class TrajectoryPlan(Frozen):
 class ExtraTermPlan(Frozen):
     """``gain`` is the effective structure's (the recipe's, e.g. section 3.2's S);
     ``virtual_gain`` is what the controller adds, the payload's own part taken off
-    (cpsrecipe.coupling; None in trial lists written before it was recorded)."""
+    (cpsrecipe.coupling; None in trial lists written before it was recorded).
+    ``source`` is "payload" for a term the recipe does not declare, added by the compiler
+    with gain 0 so the kernel takes off the payload's own coupling (written only then:
+    older trial lists, and terms the recipe declares, read as before)."""
 
     gain: float
     virtual_gain: Optional[float] = None
     signal_axis: str
     signal: Literal["position", "velocity", "acceleration"]
     factor: Literal["1", "cos(theta)", "sin(theta)"] = "1"
+    source: Literal["recipe", "payload"] = Field("recipe", exclude_if=lambda v: v == "recipe")
 
 
 class PassivePlan(Frozen):

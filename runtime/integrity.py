@@ -88,10 +88,38 @@ RECORDED_SINCE = ("virtual_mass",)
 
 
 def trial_changes(old: dict, new: dict) -> list[str]:
-    """:func:`differences` of two trials (model dumps) in what the rig does."""
+    """:func:`differences` of two trials (model dumps) in what the rig does; an axis
+    whose older record has none of the payload's implicit coupling terms is compared
+    without the new one's (a trial list written before the compiler added them runs as
+    it was written; a resume of such a run is refused by :func:`check_resume`)."""
     strip = lambda t: {k: v for k, v in t.items() if k not in REPORTED} \
         if isinstance(t, dict) else t  # noqa: E731
-    return differences(strip(old), strip(new))
+    return differences(strip(old), strip(_as_older(old, new)))
+
+
+def _extra_terms(trial) -> dict:
+    """Each passive axis's extra terms in a trial's model dump (axis -> list)."""
+    axes = trial.get("axes") if isinstance(trial, dict) else None
+    return {a: plan["passive"].get("extra") or [] for a, plan in (axes or {}).items()
+            if isinstance(plan, dict) and isinstance(plan.get("passive"), dict)}
+
+
+def _implicit(terms) -> list:
+    return [t for t in terms if isinstance(t, dict) and t.get("source") == "payload"]
+
+
+def _as_older(old, new):
+    """``new`` without its implicit payload terms on the axes where ``old`` has none."""
+    before, now = _extra_terms(old), _extra_terms(new)
+    drop = [a for a, terms in now.items() if _implicit(terms) and a in before
+            and not _implicit(before[a])]
+    if not drop:
+        return new
+    axes = dict(new["axes"])
+    for a in drop:
+        passive = dict(axes[a]["passive"], extra=[t for t in now[a] if t not in _implicit(now[a])])
+        axes[a] = dict(axes[a], passive=passive)
+    return dict(new, axes=axes)
 
 
 def trial_differences(old: Sequence[dict], new: Sequence[dict]) -> Optional[str]:
@@ -151,6 +179,10 @@ def check_resume(root: dict, src, backend: str, device: str, seed: Optional[int]
                "against the sensor (the payload counted twice, before issue 13): its trials "
                "and new ones would differ in physics; start a new run")
     now = json.loads(src.trials.model_dump_json())["trials"]
+    if any(_as_older(old, new) is not new for old, new in zip(stored, now)):
+        refuse("the run was started by a cps that did not take the payload's own undeclared "
+               "couplings off a passive axis (source: payload terms, issue 13): its trials and "
+               "new ones would differ in physics; start a new run")
     diff = trial_differences(stored, now)
     if diff is not None:
         refuse(f"the compiled trials differ from the file's trial list ({diff}): resume with "

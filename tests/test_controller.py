@@ -606,14 +606,22 @@ def test_extra_term_signal_axis_kind_and_factor():
                               "extra": [{"gain": G, "signal": f"theta.{kind}",
                                          "factor": "sin(theta)"}]}}},
             duration="2.5 s")                                 # two whole cycles
-        plan = trial_plan(compile_dict(data).trials[0], RIG)
+        trial = compile_dict(data).trials[0]
+        # and the payload's own tangential load taken off (issue 13: the compiler's
+        # implicit theta.acceleration cos(theta) term, gain 0)
+        (own,) = [t for t in trial.axes["Y"].passive.extra if t.source == "payload"]
+        assert (own.signal_axis, own.signal, own.factor, own.gain) == \
+            ("theta", "acceleration", "cos(theta)", 0.0)
+        plan = trial_plan(trial, RIG)
         rec = drive(plan, np.zeros((plan.n, 6)))
         assert rec["status"] == K.OK
         theta = rec["cmd"][:, TH]
         sig = np.column_stack([rec["cmd"][:, TH], rec["vel"][:, TH], rec["acc"][:, TH]])[:, col]
         st = np.zeros(3)
         for kk in range(plan.n):
-            st = trapezoid_reference(*st, G * sig[kk] * math.sin(theta[kk]), m, 0.0, 0.0)
+            force = G * sig[kk] * math.sin(theta[kk]) + \
+                own.virtual_gain * rec["acc"][kk, TH] * math.cos(theta[kk])
+            st = trapezoid_reference(*st, force, m, 0.0, 0.0)
             assert abs(rec["cmd"][kk, Y] - st[0]) < 1e-12, (kind, kk)
         assert np.max(np.abs(rec["cmd"][:, Y])) > 1e-3       # it did move
 

@@ -75,7 +75,13 @@ trials:
         stiffness: 150.0
         load: Fy
         frame: lab
-        extra: []
+        extra:
+        - gain: 0.0
+          virtual_gain: -0.005600000000000001
+          signal_axis: theta
+          signal: acceleration
+          factor: cos(theta)
+          source: payload
         filter_cutoff: null
         filter_order: 4
         limits:
@@ -117,7 +123,13 @@ trials:
         stiffness: 0.18714743865345643
         load: Mz
         frame: lab
-        extra: []
+        extra:
+        - gain: 0.0
+          virtual_gain: -0.005600000000000001
+          signal_axis: Y
+          signal: acceleration
+          factor: cos(theta)
+          source: payload
         filter_cutoff: null
         filter_order: 4
         limits:
@@ -156,7 +168,7 @@ trials:
       acceleration: 0.0
       command: 0.0
       mass: 0.088889
-      stability: 0.464821
+      stability: 0.470805
       resolution: 0.587967
     Z:
       position: 0.0
@@ -167,5 +179,5 @@ trials:
       acceleration: 0.029609
       command: 0.25
       mass: 0.010547
-      stability: 0.464821
+      stability: 0.470805
       resolution: 0.959808

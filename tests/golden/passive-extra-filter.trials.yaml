@@ -115,6 +115,12 @@ trials:
           signal_axis: Y
           signal: acceleration
           factor: cos(theta)
+        - gain: 0.0
+          virtual_gain: 0.005600000000000001
+          signal_axis: X
+          signal: acceleration
+          factor: sin(theta)
+          source: payload
         filter_cutoff: 10.0
         filter_order: 2
         limits:
@@ -245,6 +251,12 @@ trials:
           signal_axis: Y
           signal: acceleration
           factor: cos(theta)
+        - gain: 0.0
+          virtual_gain: 0.005600000000000001
+          signal_axis: X
+          signal: acceleration
+          factor: sin(theta)
+          source: payload
         filter_cutoff: 10.0
         filter_order: 2
         limits:
