@@ -229,3 +229,21 @@ def test_a_passive_heave_under_pitch_realises_only_the_centripetal(tmp_path, mon
     assert g_old.real == pytest.approx((tangential + centripetal).real, abs=0.02 * OWN)
     assert g.real == pytest.approx(centripetal.real, abs=0.02 * OWN)
     assert abs(g.real - g_old.real) > 0.5 * OWN
+
+
+def test_more_terms_than_the_kernel_has_are_refused(tmp_path):
+    """Four declared terms and the payload's undeclared static moment: exit 2, one line
+    naming the file, line and key, nothing written."""
+    four = ", ".join(["{gain: 0.001, signal: Y.velocity}"] * 4)
+    text = UNDECLARED.replace("      load: Mz\n", f"      load: Mz\n      extra: [{four}]\n")
+    path = project(tmp_path, text, "too-many-terms")
+    out = tmp_path / "too-many.trials.yaml"
+    done = subprocess.run([str(Path(sys.executable).parent / "cps"), "compile", str(path), "-o",
+                           str(out)], capture_output=True, text=True,
+                          env={**os.environ, "COLUMNS": "200"})
+    assert done.returncode == 2, done.stderr
+    first = done.stderr.strip().splitlines()[0]
+    print(first)
+    assert "too-many-terms.yaml:" in first and "axes.theta.passive.extra" in first
+    assert "4 terms and 1 of the payload's own couplings" in first
+    assert "Traceback" not in done.stderr and not out.exists()
