@@ -784,7 +784,7 @@ def test_create_in_read_only_folder(tmp_path):
 @pytest.mark.parametrize("compression, opts, message", [
     ("blosc-lz4", 12, "blosc-lz4 compression_opts must be an int 0..9, got 12"),
     ("gzip", "fast", "gzip compression_opts must be an int 0..9, got 'fast'"),
-    ("zip", None, "compression 'zip' is not supported; use one of blosc-lz4, gzip, lzf"),
+    ("zip", None, "compression 'zip' is not supported; use one of blosc-lz4, gzip, lzf, none"),
 ])
 def test_bad_compression_is_refused_before_anything_is_written(tmp_path, compression, opts, message):
     path = tmp_path / "run.h5"
