@@ -25,6 +25,8 @@ MAX_SWEEP_VARIABLES = 32     # per grid or zip
 
 Mode = Literal["active", "passive", "locked"]
 AxisName = Literal["X", "Y", "Z", "theta"]
+# the simulator's flow models (runtime/sim/loop.py HYDRO_IDS, checked equal by a test) and auto
+HydroModel = Literal["auto", "theodorsen", "flat_plate", "none", "dynamic_stall"]
 
 
 class Model(Strict):
@@ -327,8 +329,10 @@ class Piv(Strict):
 class Simulation(Strict):
     """Choices for the sim backend only (never change what the rig does)."""
 
-    hydro: str = Field("auto", description="hydrodynamic model: auto, theodorsen, "
-                       "flat_plate, none")
+    hydro: HydroModel = Field(
+        "auto", description="hydrodynamic model: auto (none in air, else theodorsen), "
+        "theodorsen, flat_plate, none, dynamic_stall (needs a profile with a polar: "
+        "NACA0012, NACA0015, NACA0018; docs/flow-model.md)")
 
 
 class Recipe(Strict):

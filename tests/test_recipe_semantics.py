@@ -347,3 +347,24 @@ def test_the_schema_says_what_profile_load_and_ramp_cycles_mean():
     assert "X: Fx, Y: Fy, Z: Fz, theta: Mz" in load
     ramp = defs["SineSpec"]["properties"]["ramp_cycles"]["description"]
     assert "2n periods" in ramp
+
+
+def test_the_recipes_flow_models_are_the_simulators():
+    """simulation.hydro names exactly the models the sim loop has (and auto)."""
+    import typing
+
+    from cpsrecipe.recipe import HydroModel
+    from cpsrecipe.runtime.sim.loop import HYDRO_IDS
+
+    assert set(typing.get_args(HydroModel)) == {"auto", *HYDRO_IDS}
+
+
+def test_a_misspelt_flow_model_is_refused_at_check(tmp_path):
+    src = (ROOT / "recipes" / "active-pitch-validation.yaml").read_text()
+    recipe = tmp_path / "r.yaml"
+    recipe.write_text(src.replace("rig: rigs/", f"rig: {ROOT}/recipes/rigs/")
+                      + "simulation: {hydro: theodorsn}\n")
+    out = subprocess.run([str(CPS), "check", str(recipe)], capture_output=True, text=True)
+    assert out.returncode == 2, out.stderr
+    first = out.stderr.splitlines()[0]
+    assert "simulation.hydro" in first and "did you mean 'theodorsen'" in first
