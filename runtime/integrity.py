@@ -84,7 +84,7 @@ def _listed(diffs: list[str]) -> str:
 REPORTED = ("usage",)
 #: fields a newer cps records that older trial lists lack, derived from fields that are
 #: compared (a passive plan's virtual_mass is its mass less the rig's payload, issue 13)
-RECORDED_SINCE = ("virtual_mass",)
+RECORDED_SINCE = ("virtual_mass", "virtual_gain")
 
 
 def trial_changes(old: dict, new: dict) -> list[str]:

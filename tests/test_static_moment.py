@@ -209,3 +209,23 @@ def test_an_older_trial_list_takes_the_payloads_static_moment_off():
     older = Trial.model_validate(old)
     assert older.axes["theta"].passive.extra[0].virtual_gain is None
     assert trial_plan(older, RIG).extra[3, 0, K.E_GAIN] == pytest.approx(want, rel=1e-12)
+
+
+def test_an_older_trial_list_without_virtual_gain_passes_the_integrity_check():
+    """cps run recompiles a trial list and compares: a list written before virtual_gain
+    was recorded is not an edit (it runs with the gain less the payload's, as above)."""
+    from cpsrecipe.compiler import compile_recipe
+    from cpsrecipe.loading import validate
+    from cpsrecipe.recipe import Recipe
+    from cpsrecipe.runtime.integrity import trial_changes
+    from cpsrecipe.yamlsource import SourceMap
+    import yaml
+
+    trial = compile_recipe(validate(Recipe, yaml.safe_load(RECIPE), SourceMap(),
+                                    attach_source=True), RIG).trials[0]
+    new = trial.model_dump(mode="json")
+    old = trial.model_dump(mode="json")
+    del old["axes"]["theta"]["passive"]["extra"][0]["virtual_gain"]
+    assert trial_changes(old, new) == []
+    old["axes"]["theta"]["passive"]["extra"][0]["gain"] *= 1.5    # an edit is still one
+    assert any("gain" in c for c in trial_changes(old, new))
