@@ -23,7 +23,7 @@ from cpsrecipe.runtime import runner as R
 from cpsrecipe.runtime.daq.backend import DaqBackend
 from cpsrecipe.runtime.plan import trial_plan
 from cpsrecipe.runtime.store import open_results, read_trial
-from helpers.emulated_runs import PATIENT, make_project
+from helpers.emulated_runs import PATIENT, late_step_saturation, make_project
 from helpers.teensy_emulator import TeensyEmulator
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -79,8 +79,16 @@ def test_locomotion_on_the_emulated_rig(project):
     out = cps("run", "locomotion.yaml", "--backend", "daq", "--device", "emulated",
               "--set", "trial.duration=1 s", "--set", "trial.settle.before=0.5 s",
               "-o", "loco.h5", cwd=project)
-    assert out.returncode == 0, out.stderr
     summary = [line for line in out.stderr.splitlines() if line.startswith("trial 0000 timing")]
+    if out.returncode == 3 and late_step_saturation(out.stderr):
+        # a loaded machine (CI) can delay the host's step by milliseconds: the position
+        # command holds, then jumps, and the payload's inertia saturates the sensor, as it
+        # would on the rig (issue 16 item 3).  What cps guarantees then: a safe stop that
+        # names the channel, keeps the samples taken, and says how late the loop ran.
+        (rec,) = trials_of(project / "loco.h5")
+        assert rec["status"] == "faulted" and len(rec["datasets"]["time"]) > 0
+        return
+    assert out.returncode == 0, out.stderr
     assert len(summary) == 1 and "p50/p99/max" in summary[0] and "missed deadlines" in summary[0]
     assert "warning: wiring" not in out.stderr      # the shipped wiring fits one PCIe-6363
     with open_results(project / "loco.h5") as f:

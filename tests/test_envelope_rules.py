@@ -219,17 +219,19 @@ CASES = {
                                                     "gain_margin; unstable with the 11 ms "
                                                     "lag): virtual inertia 0.001 kg m^2, the "
                                                     "smallest that passes is 0.005531 kg m^2")]),
-         (recipe({"Y": {"passive": {"virtual_mass": "3 kg"}},   # coupled through the plate
+         # coupled through the plate (and, since the payload's own couplings are taken off,
+         # without the payload's 0.8 kg x 7 mm static moment between the two axes)
+         (recipe({"Y": {"passive": {"virtual_mass": "3 kg"}},
                   "theta": {"passive": {"virtual_inertia": "0.006 kg m^2"}}}), [
-             ("axes.Y.passive.virtual_mass", T0 + "Y passive loop gain margin 1.23 is below "
+             ("axes.Y.passive.virtual_mass", T0 + "Y passive loop gain margin 1.17 is below "
                                              "the rig's 2 (limits.passive_min_gain_margin; too "
                                              "close to unstable with the 11 ms lag): virtual "
-                                             "mass 3 kg, the smallest that passes is 23.62 kg"),
-             ("axes.theta.passive.virtual_inertia", T0 + "theta passive loop gain margin 1.23 "
+                                             "mass 3 kg, the smallest that passes is 26.25 kg"),
+             ("axes.theta.passive.virtual_inertia", T0 + "theta passive loop gain margin 1.17 "
                                                     "is below the rig's 2 (limits.passive_min_"
                                                     "gain_margin; too close to unstable with "
                                                     "the 11 ms lag): virtual inertia 0.006 kg "
-                                                    "m^2, the smallest that passes is 0.027 "
+                                                    "m^2, the smallest that passes is 0.02981 "
                                                     "kg m^2")])]),
     "passive_limits": (
         recipe({"Z": {"passive": {"mass": "2 kg", "limits": ["-0.25 m", "0.25 m"]}},

@@ -167,7 +167,7 @@ def test_every_module_imports_on_its_own_in_a_fresh_process():
             "    except Exception as exc:\n"
             "        bad[name] = f'{type(exc).__name__}: {exc}'\n"
             "print(json.dumps(bad))\n")
-    out = subprocess.run([sys.executable, "-c", code, json.dumps(names)], capture_output=True,
+    out = subprocess.run([sys.executable, "-P", "-c", code, json.dumps(names)], capture_output=True,
                          text=True, timeout=600, env=_env())
     assert out.returncode == 0, out.stderr[-2000:]
     assert json.loads(out.stdout.splitlines()[-1]) == {}
@@ -185,7 +185,7 @@ def test_importing_leaves_the_environment_as_it_was(module):
             f"changed = sorted(k for k in set(before) | set(os.environ) "
             f"if before.get(k) != os.environ.get(k)); "
             f"print(changed, 'numba' in sys.modules)")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+    out = subprocess.run([sys.executable, "-P", "-c", code], capture_output=True, text=True,
                          check=True, env=_env()).stdout.split("\n")[0]
     assert out == "[] False"
 
@@ -198,10 +198,10 @@ def test_configure_sets_blas_threads_and_the_numba_cache_and_a_users_own_win(tmp
             "print(os.environ['OPENBLAS_NUM_THREADS'], numba.config.CACHE_DIR, "
             "process.numba_cache_dir())")
     for code in (show, "import numba; " + show):
-        out = subprocess.run([sys.executable, "-c", code], env=_env(), capture_output=True,
+        out = subprocess.run([sys.executable, "-P", "-c", code], env=_env(), capture_output=True,
                              text=True, check=True, cwd=tmp_path).stdout.split()
         assert out[0] == "1" and out[1] == out[2] and "/cps/numba/" in out[1], out
-    mine = subprocess.run([sys.executable, "-c", show], capture_output=True, text=True,
+    mine = subprocess.run([sys.executable, "-P", "-c", show], capture_output=True, text=True,
                           env={**_env(), "NUMBA_CACHE_DIR": "/tmp/mine",
                                "OPENBLAS_NUM_THREADS": "2"},
                           check=True, cwd=tmp_path).stdout.split()

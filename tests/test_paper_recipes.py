@@ -67,7 +67,7 @@ def test_paper_recipes_exist():
 
 
 def test_cps_check_exits_zero():
-    out = subprocess.run([sys.executable, "-m", "cpsrecipe.cli", "check", *map(str, ALL_RECIPES)],
+    out = subprocess.run([sys.executable, "-P", "-m", "cpsrecipe.cli", "check", *map(str, ALL_RECIPES)],
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     assert out.stdout.count(": ok (") == len(ALL_RECIPES)

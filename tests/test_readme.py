@@ -32,6 +32,7 @@ from pathlib import Path
 
 import pytest
 import yaml
+from helpers.emulated_runs import late_step_saturation
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -91,7 +92,7 @@ def test_every_block_is_accounted_for():
             assert b.lang == "yaml", b
         if b.kind == "run":
             assert b.lang == "bash", b
-            assert b.arg == "" or re.fullmatch(r"exit \d+", b.arg), b
+            assert b.arg == "" or re.fullmatch(r"exit \d+(\|3)?", b.arg), b
         if b.kind == "checked":
             assert b.arg in CHECKS, f"README.md:{b.line}: no structural check named {b.arg!r}"
         if b.kind == "not run":
@@ -162,8 +163,12 @@ def run_shell(script: str, cwd: Path) -> subprocess.CompletedProcess:
 
 @pytest.mark.parametrize("block", [b for b in BLOCKS if b.kind == "run"], ids=lambda b: b.id)
 def test_command_runs_as_written(block, checkout):
-    expected = int(block.arg.split()[1]) if block.arg else 0
+    expected = int(block.arg.split()[1].split("|")[0]) if block.arg else 0
     done = run_shell(block.text, checkout)
+    if block.arg.endswith("|3") and done.returncode == 3:
+        # "exit 0|3": the emulated rig's real-time loop on a machine too busy for it
+        assert late_step_saturation(done.stderr), done.stderr[-3000:]
+        return
     assert done.returncode == expected, (
         f"README.md:{block.line}: exit {done.returncode}, the README says {expected}\n"
         f"{block.text}\nstderr:\n{done.stderr[-3000:]}")

@@ -134,3 +134,15 @@ def stop_latency(project: Path, how: str, name: str) -> tuple[dict, dict, object
         "writes_after_brake": sum(e[2] == 2 and e[0] > brake for e in writes),
         "decel_steps": int(np.ceil(v / be.rig.axes["Z"].max_acceleration / be.rig.dt)) + 2}
     return figures, rec, be
+
+
+def late_step_saturation(stderr: str) -> bool:
+    """Did a run stop on a sensor saturation in a trial whose loop ran at least 1 ms late at
+    some step?  On a loaded machine the host's step can be late by milliseconds: the
+    position command holds, then jumps, and the payload's inertia saturates the sensor,
+    as it would on the rig (issue 16 item 3).  The timing line gives lateness p50/p99/max."""
+    import re
+
+    lines = stderr.strip().splitlines()
+    late = [int(m.group(1)) for m in re.finditer(r"lateness \d+/\d+/(\d+) us", stderr)]
+    return bool(lines) and "saturated" in lines[-1] and bool(late) and max(late) >= 1000
