@@ -55,6 +55,7 @@ from ..plan import StepPlan, hold_plan, rig_arrays
 from ..realtime import (RealtimeContext, StepTiming, Watchdog, format_summary, lock_memory,
                         unlock_memory)
 from ..segment import Segment, SegmentKind
+from . import quadrature
 from . import status as S
 from .hardware import (BrakeLogic, EncoderScale, HardwareError, RigFault, TriggerError,
                        coerce_counter_hz, counter_applied, frequency_of)
@@ -163,6 +164,7 @@ class DaqBackend:
         plan = hold_plan(self.rig, self.home_pos, 2 * self.rig.dt)
         volts = np.zeros((2 * self.n_sub, 6))
         c.step(0, volts[:self.n_sub], 0.0, plan, np.zeros(6), np.zeros(4))
+        quadrature.warm()
         if self.emu is not None:
             self.emu.advance()
 

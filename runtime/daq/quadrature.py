@@ -39,6 +39,14 @@ def decode(port, a_line, b_line, state, table):
     return moved, state, -1
 
 
+def warm() -> None:
+    """Compile (or load from numba's cache) :func:`decode` for the port samples both the NI
+    read and the emulated rig give (uint32), before any loop: a first call inside a move
+    stalls the loop for milliseconds (a cold cache: hundreds), and the command's catch-up
+    jump puts the payload's inertia on the sensor."""
+    decode(quadrature_port(np.array([0, 1]), 0, 1), 0, 1, -1, QUADRATURE)
+
+
 def quadrature_port(counts: np.ndarray, a_line: int, b_line: int) -> np.ndarray:
     """The port values an X4 encoder standing at ``counts`` puts on lines ``a_line``/``b_line``."""
     code = QUADRATURE[np.mod(np.asarray(counts, dtype=np.int64), 4)]
