@@ -137,12 +137,24 @@ def stop_latency(project: Path, how: str, name: str) -> tuple[dict, dict, object
 
 
 def late_step_saturation(stderr: str) -> bool:
-    """Did a run stop on a sensor saturation in a trial whose loop ran at least 1 ms late at
-    some step?  On a loaded machine the host's step can be late by milliseconds: the
-    position command holds, then jumps, and the payload's inertia saturates the sensor,
-    as it would on the rig (issue 16 item 3).  The timing line gives lateness p50/p99/max."""
+    """Did a run stop because the machine ran its real-time loop late (issue 16 item 3)?
+
+    On a loaded machine (or a VM whose CPU is taken away) the host's step can be late by
+    milliseconds: the position command holds, then jumps, and the payload's inertia
+    saturates the sensor -- as it would on the rig -- or the watchdog stops the run on too
+    many consecutive late steps.  Evidence: the last line names the stop, and a saturation
+    came either in a trial whose loop ran at least 1 ms late (its timing line's lateness
+    maximum) or while positioning (MOVE_TO_START has no timing line of its own)."""
     import re
 
     lines = stderr.strip().splitlines()
+    if not lines:
+        return False
+    if "too many consecutive late control steps" in lines[-1]:
+        return True
+    if "saturated" not in lines[-1]:
+        return False
     late = [int(m.group(1)) for m in re.finditer(r"lateness \d+/\d+/(\d+) us", stderr)]
-    return bool(lines) and "saturated" in lines[-1] and bool(late) and max(late) >= 1000
+    states = [ln.split()[3] for ln in lines if ln.startswith("cps: trial ") and len(ln.split()) > 3]
+    positioning = "MOVE_TO_START" in states and "RUNNING" not in states
+    return positioning or (bool(late) and max(late) >= 1000)
